@@ -1,0 +1,177 @@
+"""Controller parameters: the flat schema the controller node declares, and the control law.
+
+Flat names (ROS parameters of the ``controller`` node, ``controller:`` section of the scenario
+files):
+
+* ``controller`` (pd_gravity | pddz | backstepping | arc | afrc), ``inverse`` (none | nonsmooth |
+  smooth), ``k_dz`` (1/(N m)), ``model`` (the nominal model, for model-based terms),
+  ``regulated_joint`` (index of the joint the reference applies to), ``command_timeout_s``;
+* ``deadzone.m_p``, ``deadzone.b_p``, ``deadzone.m_n``, ``deadzone.b_n``: the *estimates* used
+  by the inverse;
+* ``reference.kind`` (multisine | setpoint), ``reference.offset``, ``reference.amplitudes``,
+  ``reference.frequencies``, ``reference.phases``;
+* ``gains.<field>`` for every field of the controller's gain dataclass.
+
+:class:`ControlLaw` is what runs each sample, in the node and offline alike: controller, then
+inverse, giving the voltage command.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dz_control.controllers import CONTROLLER_NAMES, Controller, MeasuredState, controller_class
+from dz_control.inverse import INVERSE_KINDS, DeadZoneEstimate, apply_inverse
+from dz_control.reference import MultiSine, ReferenceSample, SetPoint, make_reference
+from dz_plant.config import ParamSpec, resolve
+from dz_plant.errors import ParameterError
+from dz_plant.models import MODEL_NAMES, make_model
+
+__all__ = ['ControlLaw', 'ControlOutput', 'build_control_law', 'controller_defaults']
+
+
+def controller_defaults(controller: str = 'afrc') -> dict[str, ParamSpec]:
+    """Every controller-node parameter for ``controller`` with default and description."""
+    est = DeadZoneEstimate()
+    ref = MultiSine()
+    specs: dict[str, ParamSpec] = {
+        'controller': ParamSpec(controller, f'control law: {", ".join(CONTROLLER_NAMES)}'),
+        'inverse': ParamSpec('smooth', f'inverse dead-zone: {", ".join(INVERSE_KINDS)}'),
+        'k_dz': ParamSpec(100.0, 'smooth inverse shape gain k_dz (1/(N m))', 1e-9, 1e9),
+        'model': ParamSpec('pmsm', f'nominal model for model-based terms: {", ".join(MODEL_NAMES)}'),
+        'regulated_joint': ParamSpec(0, 'index of the joint that tracks the reference', 0, 16),
+        'command_timeout_s': ParamSpec(
+            0.5, 'stop commanding when no joint state arrived for this long (s)', 0.0, 3600.0),
+        'deadzone.m_p': ParamSpec(est.m_p, 'estimated right slope m_p (N m/V)'),
+        'deadzone.b_p': ParamSpec(est.b_p, 'estimated right breakpoint b_p (V)'),
+        'deadzone.m_n': ParamSpec(est.m_n, 'estimated left slope m_n (N m/V)'),
+        'deadzone.b_n': ParamSpec(est.b_n, 'estimated left breakpoint b_n (V)'),
+        'reference.kind': ParamSpec('multisine', 'reference: multisine or setpoint'),
+        'reference.offset': ParamSpec(ref.offset, 'reference offset / set point (rad)'),
+        'reference.amplitudes': ParamSpec(list(ref.amplitudes), 'multisine amplitudes (rad)'),
+        'reference.frequencies': ParamSpec(list(ref.frequencies), 'multisine frequencies (rad/s)'),
+        'reference.phases': ParamSpec(list(ref.phases), 'multisine phases (rad)'),
+    }
+    gains = controller_class(controller).params_type()
+    for f in dataclasses.fields(gains):
+        default = getattr(gains, f.name)
+        specs[f'gains.{f.name}'] = ParamSpec(
+            [float(v) for v in default] if isinstance(default, tuple) else default,
+            f.metadata.get('doc', f.name), f.metadata.get('min'), f.metadata.get('max'))
+    return specs
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One sample of the control law.
+
+    Attributes:
+        voltage: Command to the amplifier after the inverse (V).
+        effort: Desired effort before the inverse, ``u`` (N m or N).
+        reference: The reference sample used.
+        error: Tracking error of the regulated joint, ``x - x_d``.
+        signals: Controller internals for analysis (estimates...).
+    """
+
+    voltage: float
+    effort: float
+    reference: ReferenceSample
+    error: float
+    signals: dict[str, float]
+
+
+class ControlLaw:
+    """Controller + inverse dead-zone + reference: measured state in, voltage out.
+
+    Args:
+        controller: The control law computing the desired effort.
+        inverse: Inverse kind (see :data:`dz_control.inverse.INVERSE_KINDS`).
+        estimate: Dead-zone estimates for the inverse.
+        k_dz: Smooth inverse shape gain (1/(N m)).
+        reference: Reference trajectory (``sample(t)``).
+        regulated_joint: Joint index the reference applies to.
+    """
+
+    def __init__(self, controller: Controller, inverse: str, estimate: DeadZoneEstimate,
+                 k_dz: float, reference: MultiSine | SetPoint, regulated_joint: int = 0) -> None:
+        if inverse not in INVERSE_KINDS:
+            raise ParameterError(
+                f'inverse must be one of {", ".join(INVERSE_KINDS)}; got {inverse!r}')
+        self.controller = controller
+        self.inverse = inverse
+        self.estimate = estimate
+        self.k_dz = float(k_dz)
+        self.reference = reference
+        self.regulated_joint = int(regulated_joint)
+
+    def reset(self) -> None:
+        """Reset the controller's internal state."""
+        self.controller.reset()
+
+    def compute(self, t: float, position: np.ndarray, velocity: np.ndarray,
+                dt: float) -> ControlOutput:
+        """Run one sample: reference, controller, inverse.
+
+        Args:
+            t: Sample time of the measurement (s).
+            position: Measured joint positions.
+            velocity: Measured joint velocities.
+            dt: Sample period (s).
+        """
+        ref = self.reference.sample(t)
+        state = MeasuredState(t, np.asarray(position, dtype=float),
+                              np.asarray(velocity, dtype=float))
+        u = float(self.controller.step(state, ref, dt))
+        v = float(apply_inverse(self.inverse, u, self.estimate, self.k_dz))
+        error = float(state.position[self.regulated_joint] - ref.position)
+        return ControlOutput(voltage=v, effort=u, reference=ref, error=error,
+                             signals=self.controller.signals())
+
+
+def _section(resolved: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+    return {k[len(prefix) + 1:]: v for k, v in resolved.items() if k.startswith(prefix + '.')}
+
+
+def controller_gains(controller: str, resolved: Mapping[str, Any]) -> Any:
+    """Build the gain dataclass of ``controller`` from resolved flat parameters."""
+    gains = _section(resolved, 'gains')
+    # Vector gains are tuples in the dataclasses and lists in ROS parameters.
+    typed = {k: tuple(v) if isinstance(v, list) else v for k, v in gains.items()}
+    return controller_class(controller).params_type(**typed)
+
+
+def build_control_law(values: Mapping[str, Any]) -> tuple[ControlLaw, dict[str, Any]]:
+    """Build the control law from flat controller parameters.
+
+    Returns:
+        The control law and the resolved parameter mapping (defaults filled in).
+
+    Raises:
+        ParameterError: naming the first invalid parameter.
+    """
+    name = values.get('controller', 'afrc')
+    if not isinstance(name, str):
+        raise ParameterError(f'controller must be a string, got {name!r}')
+    resolved = resolve(values, controller_defaults(name))
+    model_name = resolved['model']
+    model = make_model(model_name)
+    if resolved['regulated_joint'] >= len(model.joint_names):
+        raise ParameterError(
+            f'regulated_joint must be < {len(model.joint_names)} for model {model_name!r}, '
+            f'got {resolved["regulated_joint"]}')
+    estimate = DeadZoneEstimate(**_section(resolved, 'deadzone'))
+    for key in ('reference.offset',):
+        if not math.isfinite(resolved[key]):
+            raise ParameterError(f'{key} must be finite')
+    reference = make_reference(resolved['reference.kind'], resolved['reference.offset'],
+                               resolved['reference.amplitudes'],
+                               resolved['reference.frequencies'], resolved['reference.phases'])
+    controller = controller_class(name)(controller_gains(name, resolved), model)
+    law = ControlLaw(controller, resolved['inverse'], estimate, resolved['k_dz'], reference,
+                     resolved['regulated_joint'])
+    return law, resolved

@@ -1,0 +1,183 @@
+"""Plant parameters: the flat ``name -> value`` schema the node declares, and the builder.
+
+The plant node's ROS parameters and ``config/<scenario>.yaml`` use these flat names:
+
+* ``model``, ``rate_hz``, ``clock_mode``, ``substeps``, ``command_timeout_s``,
+  ``lockstep_timeout_s``, ``initial_state``;
+* ``deadzone.m_p``, ``deadzone.b_p``, ``deadzone.m_n``, ``deadzone.b_n`` and the time variation
+  ``deadzone.m_p_amp``, ``deadzone.b_p_amp``, ``deadzone.m_n_amp``, ``deadzone.b_n_amp``,
+  ``deadzone.omega``, ``deadzone.phase``;
+* ``physics.<field>`` for every field of the model's parameter dataclass;
+* ``sensors.<field>`` for every field of :class:`~dz_plant.sensors.SensorConfig`.
+
+:func:`plant_defaults` lists them with their defaults (so the node declares exactly what the
+core knows), :func:`build_plant` turns a mapping of them into a :class:`PlantSimulator`, raising
+:class:`ParameterError` naming the offending parameter.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from dz_plant.deadzone import DeadZone
+from dz_plant.errors import ParameterError
+from dz_plant.models import MODEL_NAMES, model_class
+from dz_plant.sensors import SensorConfig
+from dz_plant.simulator import PlantSimulator
+
+__all__ = ['CLOCK_MODES', 'PlantConfig', 'ParamSpec', 'build_plant', 'plant_defaults',
+           'plant_config']
+
+CLOCK_MODES = ('realtime', 'lockstep')
+
+# The paper 002 dead-zone is the default everywhere a scenario does not set its own.
+_DEADZONE_DEFAULTS: dict[str, float] = {
+    'm_p': 36.65, 'b_p': 0.082, 'm_n': 38.54, 'b_n': -0.063,
+    'm_p_amp': 0.0, 'b_p_amp': 0.0, 'm_n_amp': 0.0, 'b_n_amp': 0.0, 'omega': 1.0, 'phase': 0.0,
+}
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One declared parameter: default, description, and numeric range (``None`` = open)."""
+
+    default: Any
+    description: str
+    min: float | None = None
+    max: float | None = None
+
+
+def _top_level_specs() -> dict[str, ParamSpec]:
+    return {
+        'model': ParamSpec('pmsm', f'plant model: {", ".join(MODEL_NAMES)}'),
+        'rate_hz': ParamSpec(2000.0, 'sample rate fs (Hz)', 1.0, 20000.0),
+        'clock_mode': ParamSpec('realtime', 'realtime (wall-clock deadlines) or lockstep '
+                                '(step k+1 waits for the command answering state k)'),
+        'substeps': ParamSpec(1, 'RK4 steps per sample', 1, 1000),
+        'command_timeout_s': ParamSpec(
+            0.05, 'realtime: torque-off after this long without a valid command (s)', 0.0, 60.0),
+        'lockstep_timeout_s': ParamSpec(
+            5.0, 'lockstep: error out when no command answers a state for this long (s)',
+            0.0, 3600.0),
+        'joint_prefix': ParamSpec('', 'prefix for the published joint names'),
+    }
+
+
+def plant_defaults(model: str = 'pmsm') -> dict[str, ParamSpec]:
+    """Every plant parameter for ``model`` with its default and description."""
+    specs = _top_level_specs()
+    specs['model'] = dataclasses.replace(specs['model'], default=model)
+    for name, value in _DEADZONE_DEFAULTS.items():
+        specs[f'deadzone.{name}'] = ParamSpec(value, f'true dead-zone parameter {name} (SPEC 1)')
+    cls = model_class(model)
+    specs['initial_state'] = ParamSpec(
+        [float(v) for v in cls(None).default_initial_state()],
+        f'initial state ({", ".join(cls.state_names)}), SI units')
+    for f in dataclasses.fields(cls.params_type):
+        specs[f'physics.{f.name}'] = ParamSpec(
+            f.default, f.metadata.get('doc', f.name), f.metadata.get('min'), f.metadata.get('max'))
+    for f in dataclasses.fields(SensorConfig):
+        specs[f'sensors.{f.name}'] = ParamSpec(f.default, f.metadata.get('doc', f.name))
+    return specs
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """The validated plant settings that are not part of the simulator itself."""
+
+    model: str
+    rate_hz: float
+    clock_mode: str
+    command_timeout_s: float
+    lockstep_timeout_s: float
+    joint_prefix: str
+
+
+def _typed(name: str, value: Any, default: Any) -> Any:
+    """Coerce ``value`` to the type of ``default`` or raise naming the parameter."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ParameterError(f'{name} must be true or false, got {value!r}')
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise ParameterError(f'{name} must be an integer, got {value!r}')
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f'{name} must be a number, got {value!r}')
+        if not math.isfinite(value):
+            raise ParameterError(f'{name} must be finite, got {value!r}')
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ParameterError(f'{name} must be a string, got {value!r}')
+        return value
+    if isinstance(default, list):
+        if not isinstance(value, (list, tuple)) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            raise ParameterError(f'{name} must be a list of numbers, got {value!r}')
+        return [float(v) for v in value]
+    return value
+
+
+def resolve(values: Mapping[str, Any], specs: Mapping[str, ParamSpec]) -> dict[str, Any]:
+    """Merge ``values`` over the defaults of ``specs``, type-checked and range-checked.
+
+    Raises:
+        ParameterError: for an unknown key, a wrong type or a value out of range.
+    """
+    unknown = sorted(set(values) - set(specs))
+    if unknown:
+        raise ParameterError(f'unknown parameter(s): {", ".join(unknown)}')
+    out: dict[str, Any] = {}
+    for name, spec in specs.items():
+        value = _typed(name, values.get(name, spec.default), spec.default)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if spec.min is not None and value < spec.min:
+                raise ParameterError(f'{name} must be >= {spec.min}, got {value}')
+            if spec.max is not None and value > spec.max:
+                raise ParameterError(f'{name} must be <= {spec.max}, got {value}')
+        out[name] = value
+    return out
+
+
+def plant_config(values: Mapping[str, Any]) -> tuple[PlantConfig, dict[str, Any]]:
+    """Validate plant parameters; return the node-level settings and the full resolved mapping."""
+    model = values.get('model', 'pmsm')
+    if not isinstance(model, str):
+        raise ParameterError(f'model must be a string, got {model!r}')
+    resolved = resolve(values, plant_defaults(model))
+    if resolved['clock_mode'] not in CLOCK_MODES:
+        raise ParameterError(
+            f'clock_mode must be one of {", ".join(CLOCK_MODES)}; got {resolved["clock_mode"]!r}')
+    cfg = PlantConfig(model=model, rate_hz=resolved['rate_hz'], clock_mode=resolved['clock_mode'],
+                      command_timeout_s=resolved['command_timeout_s'],
+                      lockstep_timeout_s=resolved['lockstep_timeout_s'],
+                      joint_prefix=resolved['joint_prefix'])
+    return cfg, resolved
+
+
+def _section(resolved: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+    return {k[len(prefix) + 1:]: v for k, v in resolved.items() if k.startswith(prefix + '.')}
+
+
+def build_plant(values: Mapping[str, Any]) -> tuple[PlantConfig, PlantSimulator]:
+    """Build the simulator from flat plant parameters (see the module docstring).
+
+    Raises:
+        ParameterError: naming the first invalid parameter.
+    """
+    cfg, resolved = plant_config(values)
+    cls = model_class(cfg.model)
+    model = cls(cls.params_type(**_section(resolved, 'physics')))
+    deadzone = DeadZone(**_section(resolved, 'deadzone'))
+    sensors = SensorConfig(**_section(resolved, 'sensors'))
+    sim = PlantSimulator(model, deadzone, dt=1.0 / cfg.rate_hz, substeps=resolved['substeps'],
+                         sensors=sensors, initial_state=resolved['initial_state'])
+    return cfg, sim

@@ -1,0 +1,48 @@
+"""ament_python package definition for dz_servo.
+
+``colcon build`` installs the executables to ``lib/dz_servo`` (see ``setup.cfg``), where
+``ros2 run dz_servo <exe>`` looks; ``pip install .`` installs the same entry points as console
+scripts on ``PATH``.
+"""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'dz_servo'
+
+# Each executable is registered twice: the short ROS name (``ros2 run dz_servo plant``) and the
+# ``dz-`` prefixed console script for pip installs. Both call the same ``main``.
+_EXECUTABLES = {
+    'plant': 'dz_plant.plant_node:main',
+    'controller': 'dz_control.controller_node:main',
+    'identify': 'dz_control.identify_node:main',
+    'record': 'dz_control.record_node:main',
+}
+_TOOLS = {
+    'dz-run': 'dz_control.run:main',
+    'dz-analyze': 'dz_control.analyze:main',
+    'dz-bench': 'dz_control.bench:main',
+}
+_console_scripts = [f'{name} = {target}' for name, target in _EXECUTABLES.items()]
+_console_scripts += [f'dz-{name} = {target}' for name, target in _EXECUTABLES.items()]
+_console_scripts += [f'{name} = {target}' for name, target in _TOOLS.items()]
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
+    ],
+    package_data={'dz_plant': ['py.typed'], 'dz_control': ['py.typed']},
+    install_requires=['setuptools', 'numpy', 'pyyaml'],
+    zip_safe=True,
+    maintainer='dz_servo developers',
+    maintainer_email='dz-servo@example.org',
+    description='Servo drive emulator with actuator dead-zone and dead-zone compensation.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={'console_scripts': _console_scripts},
+)
