@@ -9,6 +9,7 @@ plant:
     command_timeout_s: 0.05      # realtime watchdog: torque-off after 100 missed samples
     lockstep_timeout_s: 5.0      # lockstep: a state unanswered this long is an error, not a hang
     joint_prefix: ''
+    duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
     # True dead-zone of the amplifier input: paper 002 section 4.2 identified values.
     deadzone.m_p: 36.65          # N m/V
     deadzone.b_p: 0.082          # V

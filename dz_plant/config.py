@@ -63,6 +63,8 @@ def _top_level_specs() -> dict[str, ParamSpec]:
             5.0, 'lockstep: error out when no command answers a state for this long (s)',
             0.0, 3600.0),
         'joint_prefix': ParamSpec('', 'prefix for the published joint names'),
+        'duration_s': ParamSpec(0.0, 'stop after this much sim time (s); 0 = run until shut down',
+                                0.0, 1e9),
     }
 
 
@@ -94,6 +96,7 @@ class PlantConfig:
     command_timeout_s: float
     lockstep_timeout_s: float
     joint_prefix: str
+    duration_s: float
 
 
 def _typed(name: str, value: Any, default: Any) -> Any:
@@ -159,7 +162,8 @@ def plant_config(values: Mapping[str, Any]) -> tuple[PlantConfig, dict[str, Any]
     cfg = PlantConfig(model=model, rate_hz=resolved['rate_hz'], clock_mode=resolved['clock_mode'],
                       command_timeout_s=resolved['command_timeout_s'],
                       lockstep_timeout_s=resolved['lockstep_timeout_s'],
-                      joint_prefix=resolved['joint_prefix'])
+                      joint_prefix=resolved['joint_prefix'],
+                      duration_s=resolved['duration_s'])
     return cfg, resolved
 
 

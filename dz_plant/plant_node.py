@@ -1,0 +1,448 @@
+"""The plant node: a sampled servo drive with a dead-zone, publishing emulated sensors.
+
+Topics (relative names, so namespaces and remapping work):
+
+* publishes ``joint_states`` (``sensor_msgs/JointState``): stamp = sample time ``k dt``, joint
+  names, quantized positions, differenced velocities, torque sensor effort;
+* subscribes ``drive/command`` (``sensor_msgs/JointState``): ``name = [actuated joint]``,
+  ``effort = [amplifier input voltage (V)]``, ``header.stamp`` = the stamp of the state it answers;
+* publishes ``diagnostics`` (about 1 Hz) and, in lockstep, ``/clock``.
+
+Services: ``~/reset`` (``std_srvs/Trigger``), ``~/lock_rotor`` (``std_srvs/SetBool``).
+
+Clock modes:
+
+* ``realtime``: a dedicated thread ticks at ``rate_hz`` against the wall clock. At tick ``k + 1``
+  it integrates ``[t_k, t_{k+1})`` with the newest valid command (the answer to state ``k`` when it
+  arrived in time) and publishes state ``k + 1``. Physics time is exact (``k dt``) even when a
+  tick is late; late ticks are counted. Without a valid command for ``command_timeout_s`` the
+  drive goes torque-off and says so in diagnostics; it resumes when commands return.
+* ``lockstep``: state ``k`` is published, and step ``k`` is integrated only when the command
+  stamped with state ``k``'s stamp arrives. Identical inputs give bit-identical runs. A state
+  left unanswered for ``lockstep_timeout_s`` is an error (the node reports it and stops) rather
+  than a hang. Commands for other stamps are ignored and counted.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+
+from dz_plant.config import build_plant, plant_defaults
+from dz_plant.deadzone import DeadZone
+from dz_plant.errors import CommandError, ParameterError
+from dz_plant.ros_params import (declare_schema, ns_to_stamp, overrides_from_mapping,
+                                 stamp_to_ns, undeclared_overrides)
+
+__all__ = ['PlantNode', 'STATE_QOS', 'main']
+
+#: Sleep until this long before a realtime deadline, then yield until it (ns).
+_SLEEP_MARGIN_NS = 150_000
+#: Re-anchor the realtime schedule when a tick is this late (ns), rather than catching up.
+_MAX_BEHIND_NS = 20_000_000
+
+#: QoS of joint_states and drive/command: reliable, so lockstep never loses a step, and deep
+#: enough that a recorder or a slow subscriber does not drop samples at 2 kHz.
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.RELIABLE)
+
+
+class _Stats:
+    """Rolling timing statistics for diagnostics (window of the last ``n`` samples)."""
+
+    def __init__(self, n: int = 20000) -> None:
+        self.jitter_ns: deque[int] = deque(maxlen=n)
+        self.latency_ns: deque[int] = deque(maxlen=n)
+        self.tick_wall_ns: deque[int] = deque(maxlen=n)
+
+    @staticmethod
+    def percentiles(values: deque[int]) -> tuple[float, float, float]:
+        if not values:
+            return (math.nan, math.nan, math.nan)
+        a = np.fromiter(values, dtype=np.int64)
+        p50, p99 = np.percentile(a, [50, 99])
+        return (float(p50) / 1e3, float(p99) / 1e3, float(a.max()) / 1e3)
+
+
+class PlantNode(Node):
+    """Servo-drive plant emulator node (see the module docstring).
+
+    Args:
+        node_name: Node name (default ``plant``).
+        parameter_overrides: Parameters as a mapping or rclpy ``Parameter`` list.
+        **kwargs: Passed to :class:`rclpy.node.Node` (``context``, ``namespace``...).
+
+    Raises:
+        ParameterError: when a parameter is invalid; the message names it.
+    """
+
+    def __init__(self, node_name: str = 'plant',
+                 parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
+                 **kwargs: Any) -> None:
+        if isinstance(parameter_overrides, Mapping):
+            parameter_overrides = overrides_from_mapping(parameter_overrides)
+        super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
+        model = self.declare_parameter('model', 'pmsm').value
+        if not isinstance(model, str):
+            raise ParameterError(f'model must be a string, got {model!r}')
+        specs = plant_defaults(model)  # raises naming 'model' if unknown
+        unknown = undeclared_overrides(self, specs)
+        if unknown:
+            raise ParameterError(f'unknown parameter(s) for model {model!r}: {", ".join(unknown)}')
+        values = declare_schema(self, specs)
+        self.config, self.sim = build_plant(values)
+        self.duration_s = self.config.duration_s
+        self._values = values
+        self.dt = self.sim.dt
+        self.period_ns = round(1e9 / self.config.rate_hz)
+        self.joint_names = [self.config.joint_prefix + j for j in self.sim.model.joint_names]
+        self.actuated_name = self.joint_names[self.sim.model.actuated_joint]
+        self.lockstep = self.config.clock_mode == 'lockstep'
+
+        self._lock = threading.RLock()  # guards the simulator against service callbacks
+        self.rejected = 0          # malformed / non-finite / unknown-joint commands
+        self.stale = 0             # valid commands answering a step other than the current one
+        self.late_ticks = 0        # realtime ticks that started more than one period late
+        self.missed_commands = 0   # realtime ticks with no fresh answer to the previous state
+        self.overruns = 0          # realtime schedule re-anchored after a stall > 20 ms
+        self.torque_off = False
+        self.error: str | None = None
+        self.finished: Future = Future()
+        self._stats = _Stats()
+        self._publish_wall_ns: dict[int, int] = {}
+        self._voltage = 0.0
+        self._command_step = -1
+        self._last_valid_wall_ns: int | None = None
+        self._waiting_since_ns = time.monotonic_ns()
+        self._started = False
+
+        self._state_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self._clock_pub = self.create_publisher(Clock, '/clock', 10) if self.lockstep else None
+        self._cmd_sub = self.create_subscription(JointState, 'drive/command', self._on_command,
+                                                 STATE_QOS)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(SetBool, '~/lock_rotor', self._on_lock)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._msg = JointState()
+        self._msg.name = list(self.joint_names)
+
+        self._thread: threading.Thread | None = None
+        self._running = False
+        if self.lockstep:
+            self._start_timer = self.create_timer(0.005, self._lockstep_start)
+        else:
+            # Start ticking from the executor, once it spins, so construction and discovery do
+            # not eat into the first deadlines.
+            self._start_timer = self.create_timer(0.01, self._realtime_start)
+        self.get_logger().info(
+            f'plant ready: model={model}, {self.config.rate_hz:g} Hz, {self.config.clock_mode}, '
+            f'joints={self.joint_names}')
+
+    # -- publishing -----------------------------------------------------------------------
+    def _publish_state(self) -> None:
+        m = self.sim.measure()
+        msg = self._msg
+        ns_to_stamp(m.step * self.period_ns, msg.header.stamp)
+        msg.position = m.position.tolist()
+        msg.velocity = m.velocity.tolist()
+        msg.effort = m.effort.tolist()
+        self._publish_wall_ns[m.step] = time.monotonic_ns()
+        if len(self._publish_wall_ns) > 4096:
+            for k in sorted(self._publish_wall_ns)[:2048]:
+                del self._publish_wall_ns[k]
+        if self._clock_pub is not None:
+            clock = Clock()
+            ns_to_stamp(m.step * self.period_ns, clock.clock)
+            self._clock_pub.publish(clock)
+        self._state_pub.publish(msg)
+
+    def _done(self) -> bool:
+        return self.duration_s > 0.0 and self.sim.step_index * self.period_ns >= round(
+            self.duration_s * 1e9)
+
+    def _finish(self, error: str | None = None) -> None:
+        self._running = False
+        if error is not None and self.error is None:
+            self.error = error
+            self.get_logger().error(error)
+        if not self.finished.done():
+            self.finished.set_result(self.error is None)
+
+    # -- commands -------------------------------------------------------------------------
+    def _validate(self, msg: JointState) -> float:
+        if list(msg.name) != [self.actuated_name]:
+            raise CommandError(f'command names {list(msg.name)} must be [{self.actuated_name!r}]')
+        if len(msg.effort) != 1:
+            raise CommandError(f'command must carry 1 voltage in effort, got {len(msg.effort)}')
+        v = float(msg.effort[0])
+        if not math.isfinite(v):
+            raise CommandError(f'command voltage must be finite, got {v}')
+        return v
+
+    def _on_command(self, msg: JointState) -> None:
+        now = time.monotonic_ns()
+        try:
+            v = self._validate(msg)
+        except CommandError as err:
+            self.rejected += 1
+            if self.rejected <= 5 or self.rejected % 1000 == 0:
+                self.get_logger().warning(f'rejected command #{self.rejected}: {err}')
+            return
+        ns = stamp_to_ns(msg.header.stamp)
+        step, rem = divmod(ns, self.period_ns)
+        if rem != 0:
+            self.stale += 1
+            return
+        sent = self._publish_wall_ns.get(step)
+        if sent is not None:
+            self._stats.latency_ns.append(now - sent)
+        if self.lockstep:
+            with self._lock:
+                if not self._started or step != self.sim.step_index or self._done() or \
+                        self.error is not None:
+                    self.stale += 1
+                    return
+                self.sim.step(v)
+                self._waiting_since_ns = time.monotonic_ns()
+                self._publish_state()
+                if self._done():
+                    self._finish()
+            return
+        # realtime: keep the newest valid command; older answers are counted and dropped.
+        with self._lock:
+            if step < self._command_step:
+                self.stale += 1
+                return
+            self._voltage = v
+            self._command_step = step
+            self._last_valid_wall_ns = now
+
+    # -- lockstep ---------------------------------------------------------------------------
+    def _lockstep_start(self) -> None:
+        """Publish state 0 once a commander is connected; then watch for unanswered states."""
+        if self.error is not None or self.finished.done():
+            return
+        if not self._started:
+            if self._state_pub.get_subscription_count() == 0 or \
+                    self._cmd_sub.get_publisher_count() == 0:
+                return
+            with self._lock:
+                self._started = True
+                self._waiting_since_ns = time.monotonic_ns()
+                self._publish_state()
+            return
+        timeout = self.config.lockstep_timeout_s
+        waited = (time.monotonic_ns() - self._waiting_since_ns) / 1e9
+        if timeout > 0.0 and waited > timeout:
+            self._finish(f'lockstep: no command answered state {self.sim.step_index} '
+                         f'(t = {self.sim.t:.4f} s) within lockstep_timeout_s = {timeout} s')
+
+    # -- realtime ---------------------------------------------------------------------------
+    def _realtime_start(self) -> None:
+        self._start_timer.cancel()
+        if self._thread is None:
+            self._running = True
+            self._thread = threading.Thread(target=self._realtime_loop, name='plant-rt',
+                                            daemon=True)
+            self._thread.start()
+
+    def _realtime_loop(self) -> None:
+        period = self.period_ns
+        start = time.monotonic_ns()
+        with self._lock:
+            self._publish_state()
+        k = 1
+        while self._running and rclpy.ok(context=self.context):
+            deadline = start + k * period
+            behind = time.monotonic_ns() - deadline
+            if behind > _MAX_BEHIND_NS:
+                # Far behind (the host stalled us): re-anchor the wall schedule instead of
+                # running a burst of back-to-back ticks. Sim time stays exactly k dt.
+                self.overruns += 1
+                start += behind
+                deadline += behind
+            # Sleep (releasing the GIL, so the executor thread can take commands) until just
+            # before the deadline, then yield in short slices: a pure busy-wait would hold the
+            # GIL for the interpreter's 5 ms switch interval and starve every other thread.
+            now = time.monotonic_ns()
+            if deadline - now > _SLEEP_MARGIN_NS:
+                time.sleep((deadline - now - _SLEEP_MARGIN_NS) / 1e9)
+            while (now := time.monotonic_ns()) < deadline:
+                time.sleep(0)
+            self._take_pending_commands()
+            lateness = now - deadline
+            self._stats.jitter_ns.append(lateness)
+            self._stats.tick_wall_ns.append(now)
+            if lateness > period:
+                self.late_ticks += 1
+            with self._lock:
+                if self._command_step != self.sim.step_index:
+                    self.missed_commands += 1
+                timeout_ns = self.config.command_timeout_s * 1e9
+                silent = (self._last_valid_wall_ns is None
+                          or now - self._last_valid_wall_ns > timeout_ns)
+                if silent != self.torque_off:
+                    self.torque_off = silent
+                    self.get_logger().warning(
+                        'watchdog: no valid command, torque off' if silent
+                        else 'watchdog: commands resumed, torque on')
+                self.sim.step(self._voltage, enabled=not self.torque_off)
+                self._publish_state()
+                done = self._done()
+            if done:
+                self._finish()
+                break
+            k += 1
+
+    def _take_pending_commands(self) -> None:
+        """Take queued commands directly, without waiting for the executor to dispatch them.
+
+        The executor may take the same subscription concurrently; both paths end in
+        :meth:`_on_command` under the lock, and rcl hands each message to exactly one taker.
+        """
+        handle = self._cmd_sub.handle
+        while True:
+            try:
+                with handle:
+                    taken = handle.take_message(JointState, False)
+            except Exception:  # noqa: BLE001 - subscription destroyed at shutdown
+                return
+            if taken is None:
+                return
+            self._on_command(taken[0])
+
+    # -- services and parameters ---------------------------------------------------------------
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            self.sim.reset()
+            self._command_step = -1
+            self._voltage = 0.0
+            if self.lockstep and self._started:
+                self._waiting_since_ns = time.monotonic_ns()
+                self._publish_state()
+        response.success = True
+        response.message = 'plant reset to the initial state at t = 0'
+        return response
+
+    def _on_lock(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        with self._lock:
+            self.sim.locked = bool(request.data)
+        response.success = True
+        response.message = 'rotor locked' if request.data else 'rotor released'
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        """Live changes: the dead-zone truth and the watchdog timeout; the rest is read-only."""
+        changes = {p.name: p.value for p in params}
+        live = {k for k in changes if k.startswith('deadzone.') or k == 'command_timeout_s'}
+        if not getattr(self, 'sim', None):  # during declaration
+            return SetParametersResult(successful=True)
+        frozen = sorted(set(changes) - live)
+        if frozen:
+            return SetParametersResult(successful=False,
+                                       reason=f'read-only while running: {", ".join(frozen)}')
+        values = dict(self._values)
+        values.update(changes)
+        try:
+            cfg, _ = build_plant(values)
+            dz = DeadZone(**{k[9:]: float(v) for k, v in values.items()
+                             if k.startswith('deadzone.')})
+        except (ParameterError, TypeError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        with self._lock:
+            self.sim.deadzone = dz
+            self.config = cfg
+            self._values = values
+        return SetParametersResult(successful=True)
+
+    def _publish_diagnostics(self) -> None:
+        stats = self._stats
+        jit = stats.percentiles(stats.jitter_ns)
+        lat = stats.percentiles(stats.latency_ns)
+        ticks = stats.tick_wall_ns
+        rate = ((len(ticks) - 1) * 1e9 / (ticks[-1] - ticks[0])) if len(ticks) > 1 else math.nan
+        status = DiagnosticStatus()
+        status.name = f'{self.get_name()}: servo drive'
+        status.hardware_id = self.sim.model.name
+        if self.error is not None:
+            status.level, status.message = DiagnosticStatus.ERROR, self.error
+        elif self.torque_off:
+            status.level, status.message = DiagnosticStatus.WARN, 'torque off: command timeout'
+        else:
+            status.level, status.message = DiagnosticStatus.OK, 'running'
+        values = {
+            'clock_mode': self.config.clock_mode, 'step': self.sim.step_index,
+            'sim_time_s': f'{self.sim.t:.6f}', 'rate_hz': f'{rate:.2f}',
+            'jitter_p50_us': f'{jit[0]:.1f}', 'jitter_p99_us': f'{jit[1]:.1f}',
+            'jitter_max_us': f'{jit[2]:.1f}', 'latency_p50_us': f'{lat[0]:.1f}',
+            'latency_p99_us': f'{lat[1]:.1f}', 'late_ticks': self.late_ticks,
+            'missed_commands': self.missed_commands, 'rejected_commands': self.rejected,
+            'stale_commands': self.stale, 'overruns': self.overruns, 'watchdog': 'torque_off' if self.torque_off else 'ok',
+            'rotor_locked': self.sim.locked,
+        }
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [status]
+        self._diag_pub.publish(msg)
+
+    def counters(self) -> dict[str, int]:
+        """Counts for summaries: rejected, stale (wrong step), late ticks, missed commands."""
+        return {'rejected': self.rejected, 'stale': self.stale, 'late': self.late_ticks,
+                'missed': self.missed_commands, 'overruns': self.overruns}
+
+    def destroy_node(self) -> None:
+        """Stop the realtime thread before the node's entities go away."""
+        self._running = False
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Executable ``plant`` / ``dz-plant``: run the plant node until shutdown or ``duration_s``.
+
+    Returns:
+        0 on success, 1 on a run-time error (lockstep timeout), 2 on invalid parameters.
+    """
+    rclpy.init(args=args)
+    try:
+        node = PlantNode()
+    except ParameterError as err:
+        print(f'plant: invalid parameter: {err}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin_until_future_complete(node.finished)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        error = node.error
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 1 if error else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

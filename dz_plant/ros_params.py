@@ -1,0 +1,83 @@
+"""ROS glue shared by the nodes: declaring a flat parameter schema, reading it back, stamps.
+
+The schemas themselves (names, defaults, ranges) live in the pure cores
+(:func:`dz_plant.config.plant_defaults`, :func:`dz_control.config.controller_defaults`); this
+module only maps them to rclpy.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from dz_plant.config import ParamSpec
+from dz_plant.errors import ParameterError
+
+__all__ = ['declare_schema', 'overrides_from_mapping', 'ns_to_stamp', 'stamp_to_ns',
+           'undeclared_overrides']
+
+
+def _descriptor(name: str, spec: ParamSpec) -> ParameterDescriptor:
+    desc = ParameterDescriptor(name=name, description=spec.description)
+    # Our cores validate types themselves (an int written where a float is expected is fine),
+    # so let any type through and check in resolve(); ranges are still advertised to tools.
+    desc.dynamic_typing = True
+    if isinstance(spec.default, float) and (spec.min is not None or spec.max is not None):
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.min if spec.min is not None else -1e300),
+            to_value=float(spec.max if spec.max is not None else 1e300), step=0.0)]
+    elif isinstance(spec.default, int) and not isinstance(spec.default, bool) and (
+            spec.min is not None or spec.max is not None):
+        desc.integer_range = [IntegerRange(
+            from_value=int(spec.min if spec.min is not None else -2 ** 62),
+            to_value=int(spec.max if spec.max is not None else 2 ** 62), step=1)]
+    return desc
+
+
+def declare_schema(node: Node, specs: Mapping[str, ParamSpec]) -> dict[str, Any]:
+    """Declare every parameter of ``specs`` on ``node`` and return their values.
+
+    Raises:
+        ParameterError: naming the parameter rclpy refused (type or range).
+    """
+    values: dict[str, Any] = {}
+    for name, spec in specs.items():
+        if node.has_parameter(name):
+            values[name] = node.get_parameter(name).value
+            continue
+        try:
+            param = node.declare_parameter(name, spec.default, _descriptor(name, spec))
+        except (InvalidParameterTypeException, InvalidParameterValueException,
+                ParameterException) as err:
+            raise ParameterError(f'{name}: {err}') from None
+        values[name] = param.value
+    return values
+
+
+def undeclared_overrides(node: Node, specs: Mapping[str, ParamSpec]) -> list[str]:
+    """Names given to the node (params file, ``-p``, overrides) that the schema does not know."""
+    given = set(getattr(node, '_parameter_overrides', {}))
+    known = set(specs) | {'use_sim_time', 'start_type_description_service'}
+    return sorted(given - known)
+
+
+def overrides_from_mapping(values: Mapping[str, Any]) -> list[Parameter]:
+    """Turn ``{name: value}`` into ``parameter_overrides`` for a Node constructor."""
+    return [Parameter(name, value=list(v) if isinstance(v, tuple) else v)
+            for name, v in values.items()]
+
+
+def stamp_to_ns(stamp: Any) -> int:
+    """``builtin_interfaces/Time`` to integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int, stamp: Any) -> Any:
+    """Fill a ``builtin_interfaces/Time`` from integer nanoseconds and return it."""
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+    return stamp
