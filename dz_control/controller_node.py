@@ -1,0 +1,206 @@
+"""The controller node: joint states in, drive command (after the inverse dead-zone) out.
+
+Subscribes ``joint_states``; for every new state it runs the :class:`~dz_control.config.ControlLaw`
+(controller, then inverse) and publishes
+
+* ``drive/command`` (``sensor_msgs/JointState``): ``name = [actuated joint]``,
+  ``effort = [voltage (V)]``, stamped with the state's stamp, so the plant knows which state the
+  command answers (lockstep) and latency is measurable;
+* ``controller/analysis`` (``sensor_msgs/JointState`` used as a stamped named vector):
+  ``name`` = signal names, ``position`` = values: ``reference``, ``reference_velocity``,
+  ``error``, ``effort_desired`` (u before the inverse), ``voltage``, then the controller's
+  internals (adaptive estimates...). One message per state, same stamp, so a bag holds all that
+  analysis needs.
+
+Each state is answered exactly once (a repeated stamp is ignored and counted; an older stamp
+means the plant was reset, so the controller resets too). The sample period is taken from
+consecutive stamps. Gains, ``k_dz`` and the dead-zone estimates can be changed at run time; the
+controller kind, inverse kind and model are fixed for the node's life.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from dz_control.config import build_control_law, controller_defaults, controller_gains
+from dz_control.inverse import DeadZoneEstimate
+from dz_plant.config import resolve
+from dz_plant.errors import ParameterError
+from dz_plant.plant_node import STATE_QOS
+from dz_plant.ros_params import (declare_schema, overrides_from_mapping, stamp_to_ns,
+                                 undeclared_overrides)
+
+__all__ = ['ANALYSIS_FIELDS', 'ControllerNode', 'main']
+
+#: The first entries of every ``controller/analysis`` message, in order.
+ANALYSIS_FIELDS = ('reference', 'reference_velocity', 'error', 'effort_desired', 'voltage')
+
+_DEFAULT_PERIOD_NS = 500_000  # 2 kHz, used for the first sample only
+
+
+class ControllerNode(Node):
+    """Dead-zone compensating controller node (see the module docstring).
+
+    Args:
+        node_name: Node name (default ``controller``).
+        parameter_overrides: Parameters as a mapping or rclpy ``Parameter`` list.
+        **kwargs: Passed to :class:`rclpy.node.Node`.
+
+    Raises:
+        ParameterError: when a parameter is invalid; the message names it.
+    """
+
+    def __init__(self, node_name: str = 'controller',
+                 parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
+                 **kwargs: Any) -> None:
+        if isinstance(parameter_overrides, Mapping):
+            parameter_overrides = overrides_from_mapping(parameter_overrides)
+        super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
+        name = self.declare_parameter('controller', 'afrc').value
+        if not isinstance(name, str):
+            raise ParameterError(f'controller must be a string, got {name!r}')
+        self._specs = controller_defaults(name)  # raises naming 'controller' if unknown
+        unknown = undeclared_overrides(self, self._specs)
+        if unknown:
+            raise ParameterError(
+                f'unknown parameter(s) for controller {name!r}: {", ".join(unknown)}')
+        values = declare_schema(self, self._specs)
+        self.law, self._values = build_control_law(values)
+        self.command_timeout_s = float(self._values['command_timeout_s'])
+        self.actuated_name: str | None = None
+        self.answered = 0
+        self.duplicates = 0
+        self.resets = 0
+        self._last_ns: int | None = None
+        self._last_wall = time.monotonic()
+        self._plant_silent = False
+
+        self._cmd_pub = self.create_publisher(JointState, 'drive/command', STATE_QOS)
+        self._analysis_pub = self.create_publisher(JointState, 'controller/analysis', STATE_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_timer(1.0, self._watchdog)
+        self._cmd = JointState()
+        self._analysis = JointState()
+        self.get_logger().info(
+            f'controller ready: {name} + {self.law.inverse} inverse, model {self._values["model"]}')
+
+    # -- the loop -----------------------------------------------------------------------------
+    def _on_state(self, msg: JointState) -> None:
+        ns = stamp_to_ns(msg.header.stamp)
+        if self._last_ns is not None:
+            if ns == self._last_ns:
+                self.duplicates += 1
+                return
+            if ns < self._last_ns:  # the plant was reset: start over
+                self.law.reset()
+                self.resets += 1
+                self._last_ns = None
+        dt_ns = ns - self._last_ns if self._last_ns is not None else _DEFAULT_PERIOD_NS
+        self._last_ns = ns
+        self._last_wall = time.monotonic()
+        if self.actuated_name is None:
+            # Name the command after the plant's actuated joint as the plant publishes it
+            # (with any joint prefix), at the index the nominal model gives.
+            index = self.law.controller.model.actuated_joint if self.law.controller.model else 0
+            self.actuated_name = msg.name[index] if len(msg.name) > index else ''
+        out = self.law.compute(ns * 1e-9, msg.position, msg.velocity, dt_ns * 1e-9)
+        cmd = self._cmd
+        cmd.header.stamp = msg.header.stamp
+        cmd.name = [self.actuated_name]
+        cmd.effort = [out.voltage]
+        self._cmd_pub.publish(cmd)
+        self.answered += 1
+        a = self._analysis
+        a.header.stamp = msg.header.stamp
+        if not a.name:
+            a.name = list(ANALYSIS_FIELDS) + list(out.signals)
+        a.position = [out.reference.position, out.reference.velocity, out.error, out.effort,
+                      out.voltage] + [float(v) for v in out.signals.values()]
+        self._analysis_pub.publish(a)
+
+    def _watchdog(self) -> None:
+        silent = time.monotonic() - self._last_wall > self.command_timeout_s
+        if silent != self._plant_silent:
+            self._plant_silent = silent
+            if silent and self.answered:
+                self.get_logger().warning(
+                    f'no joint state for {self.command_timeout_s} s: not commanding')
+        status = DiagnosticStatus()
+        status.name = f'{self.get_name()}: controller'
+        status.level = DiagnosticStatus.WARN if silent and self.answered else DiagnosticStatus.OK
+        status.message = 'plant silent' if silent and self.answered else 'running'
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in {
+            'answered': self.answered, 'duplicate_states': self.duplicates,
+            'resets': self.resets, **self.law.controller.signals()}.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [status]
+        self._diag_pub.publish(msg)
+
+    # -- live parameters -------------------------------------------------------------------
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        """Gains, ``k_dz``, the estimates and the timeout are live; the rest is read-only."""
+        if not hasattr(self, 'law'):
+            return SetParametersResult(successful=True)  # initial declaration
+        changes = {p.name: p.value for p in params}
+        live_prefixes = ('gains.', 'deadzone.')
+        frozen = sorted(k for k in changes if not k.startswith(live_prefixes)
+                        and k not in ('k_dz', 'command_timeout_s'))
+        if frozen:
+            return SetParametersResult(successful=False,
+                                       reason=f'read-only while running: {", ".join(frozen)}')
+        values = dict(self._values)
+        values.update(changes)
+        try:
+            resolved = resolve(values, self._specs)
+            gains = controller_gains(resolved['controller'], resolved)
+            estimate = DeadZoneEstimate(**{k[9:]: v for k, v in resolved.items()
+                                           if k.startswith('deadzone.')})
+            self.law.controller.set_params(gains)
+        except (ParameterError, TypeError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.law.estimate = estimate
+        self.law.k_dz = float(resolved['k_dz'])
+        self.command_timeout_s = float(resolved['command_timeout_s'])
+        self._values = resolved
+        return SetParametersResult(successful=True)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Executable ``controller`` / ``dz-controller``.
+
+    Returns:
+        0 on shutdown, 2 on invalid parameters.
+    """
+    rclpy.init(args=args)
+    try:
+        node = ControllerNode()
+    except ParameterError as err:
+        print(f'controller: invalid parameter: {err}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
