@@ -46,3 +46,49 @@ plant:
     sensors.linear_quantum_m: 1.0e-06
     sensors.torque_noise_std: 0.02         # N m
     sensors.seed: 0
+controller:
+  ros__parameters:
+    # Paper 002 AFRC + smooth inverse (C4). C1-C4 differ only in `controller` and `inverse`:
+    # C1 afrc+none, C2 afrc+nonsmooth, C3 arc+smooth, C4 afrc+smooth (scripts/pmsm_compare.py).
+    controller: afrc
+    inverse: smooth
+    # k_dz: the paper gives none. 100 1/(N m) keeps the smooth inverse's compensation error
+    # B_u = max|DZ(SI(u)) - u| at 0.14 N m (at u = 0.14 N m), under a third of the uncertainty
+    # bound gains.b_d it is part of (eq. 27); k_dz = 10 gives 0.43 N m, 1000 gives 0.04 N m but
+    # a 0.01 N m transition, below the effort noise: a non-smooth inverse in all but name.
+    k_dz: 100.0
+    model: pmsm
+    regulated_joint: 0
+    command_timeout_s: 0.5
+    # Inverse estimates = the identified values (paper 002 section 4.2), equal to the plant truth.
+    deadzone.m_p: 36.65          # N m/V
+    deadzone.b_p: 0.082          # V
+    deadzone.m_n: 38.54          # N m/V
+    deadzone.b_n: -0.063         # V
+    # x_d = 0.27 + 0.1 sin(0.8 pi t - pi/2) + 0.09 sin(pi t - pi/2) + 0.08 sin(1.2 pi t - pi/2)
+    reference.kind: multisine
+    reference.offset: 0.27                                                        # rad
+    reference.amplitudes: [0.1, 0.09, 0.08]                                       # rad
+    reference.frequencies: [2.5132741228718345, 3.141592653589793, 3.7699111843077517]  # rad/s
+    reference.phases: [-1.5707963267948966, -1.5707963267948966, -1.5707963267948966]  # rad
+    # Printed values of paper 002 section 4.3, eqs. 43-46.
+    gains.k_z: 1000.0            # 1/s
+    gains.k_a: 0.5               # N m s/rad
+    gains.gamma: [0.1, 3.5, 0.2]
+    gains.theta_min: [0.02, 1.0, -0.1]   # erratum: the paper prints the third bounds swapped
+    gains.theta_max: [0.06, 3.0, 0.1]
+    gains.theta_0: [0.04, 1.5, 0.0]
+    gains.beta_f: 0.5
+    gains.k_f: 5.0
+    gains.gamma_f: 1.0
+    gains.lambda_0: 1.5          # also lambda_hat(0): the paper gives no initial value
+    gains.eps: 1.0               # N m; the paper writes u_r = -0.25 h_r^2 z
+    gains.b_d: 0.5               # N m; not printed: friction 0.3 + cogging 0.03 + T_d 0.07 + margin
+    gains.effort_limit: 0.0      # N m, off: the paper has none; the +-10 V DAC saturates anyway
+    # Not in the paper; needed for stability at 2 kHz. Printed law = 0.0 (no cap): it diverges
+    # within 0.2 s here, since h_r^2 grows with (k_z e')^2 and pushes the gain past the discrete
+    # limit (~76 N m s/rad for theta_hat_1 = 0.06). 40 keeps half of it as margin.
+    gains.robust_gain_limit: 40.0  # N m s/rad; printed gains: --set gains.robust_gain_limit=0.0
+run:
+  ros__parameters:
+    duration_s: 10.0             # s of sim time per run (the paper's figures show ~10 s)
