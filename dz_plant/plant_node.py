@@ -216,8 +216,9 @@ class PlantNode(Node):
             self._stats.latency_ns.append(now - sent)
         if self.lockstep:
             with self._lock:
-                if not self._started or step != self.sim.step_index or self._done() or \
-                        self.error is not None:
+                if self._done() or self.error is not None:
+                    return  # the run is over: the answer to the final state is not applied
+                if not self._started or step != self.sim.step_index:
                     self.stale += 1
                     return
                 self.sim.step(v)

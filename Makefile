@@ -1,0 +1,38 @@
+# dz_servo: every target creates .venv/ (pinned dependencies) on first use.
+#   make run    the main job: default closed-loop PMSM scenario, recorded bag and summary
+#   make test   the test suite (what CI runs)
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.dz_servo-installed
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: run test venv bench soak twohost colcon clean
+
+$(STAMP): requirements.txt requirements-dev.txt constraints.txt setup.py package.xml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -r requirements-dev.txt -c constraints.txt
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	touch $@
+
+venv: $(STAMP)
+
+run: $(STAMP)
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$((1 + $$$$ % 100))} $(BIN)/dz-run pmsm
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/dz-bench --json bench.json
+
+soak: $(STAMP)
+	$(BIN)/python -m pytest -m soak -p no:cacheprovider
+
+twohost: $(STAMP)
+	$(BIN)/python -m pytest -m twohost -p no:cacheprovider
+
+clean:
+	rm -rf build install log .pytest_cache *.egg-info
