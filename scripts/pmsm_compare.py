@@ -14,7 +14,9 @@ Metrics, over the whole run (sample period ``dt``):
 * control RMSE: RMS of the command voltage (V) and of the effort ``u`` (N m);
 * TV: total variation of the command, ``sum |V_k - V_{k-1}|`` (V);
 * chattering index: sign changes of the increments ``dV_k`` per second (1/s); a smooth command
-  changes direction a few times per period of the reference, a chattering one every few samples.
+  changes direction a few times per period of the reference, a chattering one every few samples;
+* jumps: samples with ``|dV| > 50 mV``, a third of the non-smooth inverse's band jump
+  ``b_p - b_n = 0.145 V`` (the index above also counts encoder-quantization jitter of a few mV).
 """
 from __future__ import annotations
 
@@ -52,6 +54,7 @@ def metrics(trace: Trace) -> dict[str, float]:
         'rms_u': float(np.sqrt(np.mean(trace.effort ** 2))),
         'tv_v': float(np.sum(np.abs(dv))),
         'chatter_per_s': float(np.count_nonzero(np.diff(signs)) / duration),
+        'jumps': int(np.count_nonzero(np.abs(dv) > 0.05)),
     }
 
 
@@ -71,8 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         key, _, value = item.partition('=')
         base[key] = yaml.safe_load(value)
     print(f'scenario {args.scenario}, {duration:g} s')
-    print(f'{"case":4} {"law":12} {"RMSE e (rad)":>12} {"max|e| (rad)":>12} {"RMS V (V)":>10} '
-          f'{"RMS u (Nm)":>10} {"TV V (V)":>10} {"chatter (1/s)":>13} {"wall (s)":>8}')
+    print(f'{"case":4} {"law":15} {"RMSE e (rad)":>12} {"max|e| (rad)":>12} {"RMS V (V)":>10} '
+          f'{"RMS u (Nm)":>10} {"TV V (V)":>10} {"chatter (1/s)":>13} {"jumps":>6} {"wall (s)":>8}')
     for case in args.cases.split(','):
         controller, inverse = CASES[case]
         params = dict(base, controller=controller, inverse=inverse)
@@ -80,9 +83,9 @@ def main(argv: list[str] | None = None) -> int:
         trace = simulate(scenario['plant'], params, duration)
         wall = time.perf_counter() - t0
         m = metrics(trace)
-        print(f'{case:4} {controller + "+" + inverse:12} {m["rmse_rad"]:12.3e} '
+        print(f'{case:4} {controller + "+" + inverse:15} {m["rmse_rad"]:12.3e} '
               f'{m["max_err_rad"]:12.3e} {m["rms_v"]:10.4f} {m["rms_u"]:10.4f} '
-              f'{m["tv_v"]:10.2f} {m["chatter_per_s"]:13.1f} {wall:8.1f}')
+              f'{m["tv_v"]:10.2f} {m["chatter_per_s"]:13.1f} {m["jumps"]:6d} {wall:8.1f}')
     return 0
 
 
