@@ -1,0 +1,82 @@
+# Scenario: Furuta pendulum of paper 000 (Rubio et al. 2013, section 5.2, Example 2), SPEC section 3.
+# One section per node; pass the whole file with --ros-args --params-file config/furuta.yaml.
+#
+# The paper gives no dead-zone, initial state, set point, sample rate or integrator; the choices
+# below are ours and each is explained next to its value. Sign convention of the pendulum angle:
+# positive opposite to the actuated coordinate (m12 = -(...) cos theta), see
+# dz_plant/models/pendulum.py; in it the printed gains stabilize the upright pendulum.
+plant:
+  ros__parameters:
+    model: furuta
+    rate_hz: 2000.0              # not in the paper; the rig rate of paper 002 (same drive stack)
+    clock_mode: lockstep         # reproducible default; dz-run --clock-mode realtime for wall clock
+    substeps: 1                  # RK4 at 0.5 ms resolves closed-loop poles of a few rad/s
+    command_timeout_s: 0.05      # realtime watchdog: torque-off after 100 missed samples
+    lockstep_timeout_s: 5.0      # lockstep: a state unanswered this long is an error, not a hang
+    joint_prefix: ''
+    duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
+    # True dead-zone of the amplifier (not in the paper). v stays a voltage: an amplifier gain of
+    # about 5 N m/V maps the +-10 V DAC to about +-50 N m, covering the printed gains' largest demand
+    # (PD: K_p * 0.1 rad = 40 N m at t = 0, i.e. v = -9 V), so the rig's DAC limits are kept and
+    # nothing saturates. Asymmetric like the PMSM's (m_n/m_p and b_n/b_p differ by ~10-20 %); the
+    # band b_p - b_n = 0.18 V hides up to m_p b_p = 0.5 N m, the P action of 2.5 mrad at K_p = 200:
+    # small against the 0.1 rad transient but the whole story near the upright equilibrium.
+    deadzone.m_p: 5.0            # N m/V
+    deadzone.b_p: 0.1            # V
+    deadzone.m_n: 4.5            # N m/V
+    deadzone.b_n: -0.08          # V
+    deadzone.m_p_amp: 0.0        # static dead-zone, as in paper 000
+    deadzone.b_p_amp: 0.0
+    deadzone.m_n_amp: 0.0
+    deadzone.b_n_amp: 0.0
+    deadzone.omega: 1.0          # rad/s (unused while all amplitudes are 0)
+    deadzone.phase: 0.0          # rad
+    # theta0 (rad), theta1 (rad) and their rates. At rest, pendulum tilted 0.1 rad: the paper's Figs.
+    # 6b/7 (11b/12) show the angle error starting near 0.1 rad and staying in -0.1..0.15 rad.
+    initial_state: [0.0, 0.1, 0.0, 0.0]
+    # Paper 000 section 5.2, Example 2 values.
+    physics.arm_inertia: 0.5                # I0 (kg m^2)
+    physics.pendulum_inertia: 0.5           # J1 (kg m^2)
+    physics.pendulum_mass: 0.24             # m1 (kg)
+    physics.arm_mass: 0.34                  # m2 (kg); not in the printed M (taken as part of I0), unused
+    physics.arm_length: 0.293               # L0 (m)
+    physics.pendulum_length: 0.28           # l1 (m)
+    physics.gravity: 9.81                   # g (m/s^2)
+    physics.arm_damping: 0.0                # N m s/rad; the paper models no friction
+    physics.pendulum_damping: 0.0           # N m s/rad; the paper models no friction
+    # The rig's sensors (paper 002): 16-bit +-10 V DAC, 2^23 counts/rev encoders, 1 um linear
+    # encoder for a prismatic joint; velocity by differencing. Noise on the effort reading only
+    # (the controllers do not read it).
+    sensors.dac_min_v: -10.0
+    sensors.dac_max_v: 10.0
+    sensors.dac_bits: 16
+    sensors.encoder_counts_per_rev: 8388608
+    sensors.linear_quantum_m: 1.0e-06
+    sensors.torque_noise_std: 0.02         # N m
+    sensors.seed: 0
+controller:
+  ros__parameters:
+    controller: pddz             # paper 000 eqs. 17-18; the baseline is pd_gravity, inverse none,
+                                 # gains.k_p 400, gains.k_d 20 (drop gains.k_sign)
+    inverse: nonsmooth           # eq. 17
+    k_dz: 100.0                  # 1/N m; only used by the smooth inverse
+    model: furuta           # nominal model for n_hat_1 = n_1 (Lemma 2), exact parameters
+    regulated_joint: 1           # the pendulum angle x12 (arm (rad), pendulum (rad))
+    command_timeout_s: 0.5
+    # Dead-zone estimates of the inverse: exact, as the paper assumes ("defined as in (2)").
+    deadzone.m_p: 5.0            # N m/V
+    deadzone.b_p: 0.1            # V
+    deadzone.m_n: 4.5            # N m/V
+    deadzone.b_n: -0.08          # V
+    reference.kind: setpoint     # regulation, x_d2 = 0 (paper 000 section 4, Remark 4)
+    reference.offset: 0.0        # rad: the upright pendulum (Figs. 6b/11b "Desired")
+    # Unused by a set point; kept so every declared parameter is listed.
+    reference.amplitudes: [0.1, 0.09, 0.08]
+    reference.frequencies: [2.5132741228718345, 3.141592653589793, 3.7699111843077517]
+    reference.phases: [-1.5707963267948966, -1.5707963267948966, -1.5707963267948966]
+    gains.k_p: 200.0             # N m/rad, paper 000 section 5
+    gains.k_d: 20.0              # N m s/rad
+    gains.k_sign: 0.01           # N m: K >= bound of n_hat_1 - n_1 (0 with the exact model)
+run:
+  ros__parameters:
+    duration_s: 10.0             # the paper's figures and RMSE horizon T = 10 s
