@@ -1,0 +1,51 @@
+"""Issue 3 acceptance: real plant and controller nodes in one executor, lockstep, through DDS."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dz_control.run import run_scenario
+from dz_control.scenario import load_scenario
+
+
+def _run(scenario: str, duration: float, **controller):
+    sections = load_scenario(scenario)
+    sections['plant']['clock_mode'] = 'lockstep'
+    sections['plant']['duration_s'] = duration
+    sections['run']['duration_s'] = duration
+    sections['controller'].update(controller)
+    return run_scenario(scenario, sections, stall_timeout_s=20.0)
+
+
+def test_pmsm_c4_tracks_reference_in_lockstep():
+    result = _run('pmsm', 2.0, controller='afrc', inverse='smooth')
+    s = result.summary
+    assert result.steps == 4000 and s['samples'] == 4000
+    assert s['rejected'] == 0 and s['late'] == 0
+    assert s['tracking_rmse'] < 2e-4, s
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('scenario', ['delay_example_1', 'delay_example_2'])
+def test_delay_examples_bounded_and_converge(scenario):
+    result = _run(scenario, 10.0)
+    states = np.array([result.samples['error']])
+    assert np.all(np.isfinite(states))
+    s = result.summary
+    assert s['max_error'] < 10.0, s
+    assert s['final_error'] < 0.05, s
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('scenario', ['cart_pendulum', 'furuta'])
+@pytest.mark.parametrize('controller,inverse', [('pddz', 'nonsmooth'), ('pd_gravity', 'none')])
+def test_pendulums_stabilized(scenario, controller, inverse):
+    sections = load_scenario(scenario)
+    defaults = sections['controller']
+    result = _run(scenario, 10.0, controller=controller, inverse=inverse,
+                  **({} if controller == defaults['controller'] else
+                     {k: v for k, v in defaults.items() if not k.startswith('gains.')}))
+    s = result.summary
+    # The pendulum angle stays near upright for the whole run and ends close to the set point.
+    assert s['max_error'] < 0.3, s
+    assert s['final_error'] < 0.05, s
