@@ -1,0 +1,71 @@
+# Scenario: paper 001, example 2 (eq. 40), SPEC section 4. Third-order time-delay plant with an
+# unmeasured state eta, a dead-zone whose band moves through zero, and the backstepping robust
+# stabilizer with bound-based overcompensation (eq. 41). Everything is dimensionless.
+# Pass the whole file with --ros-args --params-file config/delay_example_2.yaml.
+plant:
+  ros__parameters:
+    model: delay_example_2
+    rate_hz: 2000.0              # at 10 kHz the run differs by < 0.03 (of a 12.6 peak)
+    clock_mode: lockstep         # reproducible default
+    # RK4 at 0.5 ms: substeps 4 changes the run by < 2e-5 before the relay-like overcompensation
+    # starts switching (then by one switching sample, <= 2 dt = 1e-3): x1^(1/3) is not Lipschitz
+    # at 0, so the error does not shrink like h^4 there.
+    substeps: 1
+    command_timeout_s: 0.05
+    lockstep_timeout_s: 5.0
+    joint_prefix: ''
+    # True dead-zone: m = 1, b_r(t) = 0.5 + sin t, b_l(t) = 0.5 - sin t (the band moves and
+    # stays 1 wide, b_r < 0 for part of the period). b_p = b_r, b_n = -b_l = -0.5 + sin t.
+    deadzone.m_p: 1.0
+    deadzone.b_p: 0.5
+    deadzone.m_n: 1.0
+    deadzone.b_n: -0.5
+    deadzone.m_p_amp: 0.0
+    deadzone.b_p_amp: 1.0        # + sin t on b_r
+    deadzone.m_n_amp: 0.0
+    deadzone.b_n_amp: 1.0        # b_l = 0.5 - sin t, so b_n = -b_l moves by + sin t
+    deadzone.omega: 1.0          # rad/s
+    deadzone.phase: 0.0          # rad
+    initial_state: [1.0, 0.5, -0.5, 0.0]   # eta(0), x1(0), x2(0), x3(0), paper 001 section 4
+    physics.delay_s: 0.5                   # tau (s), eq. 40; constant initial history
+    # x2^(2/3)(t - 0.5) on the real branch |x2|^(2/3) (see dz_plant/models/delay.py); true gives
+    # the SPEC's sign(x2)|x2|^(2/3) (that run also converges: final |x| = 3.3e-4).
+    physics.odd_even_powers: false
+    # The paper has no DAC. alpha_3(0) = -15 (0 + 10 (-0.5 + 3)) = -375, so the command peaks at
+    # |v| = 376.5; +-500 leaves 33 % margin with an LSB of 0.015 at 16 bits. With the rig's +-10 the
+    # loop saturates for long and diverges (|x| > 2000 at 10 s): this example needs the range.
+    sensors.dac_min_v: -500.0
+    sensors.dac_max_v: 500.0
+    sensors.dac_bits: 16
+    # x1..x3 are joints of kind 'state': not quantized by the encoder.
+    sensors.encoder_counts_per_rev: 8388608
+    sensors.linear_quantum_m: 1.0e-06
+    sensors.torque_noise_std: 0.0   # no torque sensor in paper 001
+    sensors.seed: 0
+controller:
+  ros__parameters:
+    controller: backstepping
+    # Eq. 41: v = alpha_3 + b_r_max (alpha_3 > 0), 0, alpha_3 - b_l_max (alpha_3 < 0) with
+    # m_min = 1: the non-smooth inverse with the estimates set to the Assumption 2 bounds.
+    inverse: nonsmooth
+    k_dz: 100.0                  # unused (smooth inverse only)
+    model: delay_example_2       # nominal model: fixes the order n = 3 the gains must have
+    regulated_joint: 0           # x1
+    command_timeout_s: 0.5
+    deadzone.m_p: 1.0            # m_min
+    deadzone.b_p: 1.5            # b_r_max = sup(0.5 + sin t), the paper's bar b_r = 1.5
+    deadzone.m_n: 1.0            # m_min
+    deadzone.b_n: -1.5           # -b_l_max, bar b_l = 1.5
+    reference.kind: setpoint     # stabilization of the origin
+    reference.offset: 0.0
+    # Unused with a set point; kept non-empty because ROS cannot type an empty list parameter.
+    reference.amplitudes: [0.1, 0.09, 0.08]
+    reference.frequencies: [2.5132741228718345, 3.141592653589793, 3.7699111843077517]
+    reference.phases: [-1.5707963267948966, -1.5707963267948966, -1.5707963267948966]
+    # alpha_1 = -6 x1, alpha_2 = -10 (x2 + 6 x1), alpha_3 = -15 (x3 + 10 (x2 + 6 x1)):
+    # Theta = 0, eps_1 = eps_2 = eps_3 = eps_4 = 1 (all powers 1).
+    gains.g: [6.0, 10.0, 15.0]
+    gains.theta: 0.0
+run:
+  ros__parameters:
+    duration_s: 10.0             # the paper's figures span 10 s
