@@ -10,6 +10,7 @@ plant:
     substeps: 1                  # RK4 at 0.5 ms: substeps 4 changes the run by < 1e-11
     command_timeout_s: 0.05      # realtime watchdog: torque-off after 100 missed samples
     lockstep_timeout_s: 5.0
+    duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
     joint_prefix: ''
     # True dead-zone, paper 001 notation m = 1, b_r(t) = 0.4 + 0.1 sin t, b_l(t) = 0.4 - 0.1 sin t,
     # converted at the boundary (SPEC 1): b_p(t) = b_r(t), b_n(t) = -b_l(t) = -0.4 + 0.1 sin t.

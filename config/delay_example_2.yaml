@@ -13,6 +13,7 @@ plant:
     substeps: 1
     command_timeout_s: 0.05
     lockstep_timeout_s: 5.0
+    duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
     joint_prefix: ''
     # True dead-zone: m = 1, b_r(t) = 0.5 + sin t, b_l(t) = 0.5 - sin t (the band moves and
     # stays 1 wide, b_r < 0 for part of the period). b_p = b_r, b_n = -b_l = -0.5 + sin t.
@@ -32,8 +33,8 @@ plant:
     # the SPEC's sign(x2)|x2|^(2/3) (that run also converges: final |x| = 3.3e-4).
     physics.odd_even_powers: false
     # The paper has no DAC. alpha_3(0) = -15 (0 + 10 (-0.5 + 3)) = -375, so the command peaks at
-    # |v| = 376.5; +-500 leaves 33 % margin with an LSB of 0.015 at 16 bits. With the rig's +-10 the
-    # loop saturates for long and diverges (|x| > 2000 at 10 s): this example needs the range.
+    # |v| = 376.5; +-500 leaves 33 % margin with an LSB of 0.015 at 16 bits. With the rig's
+    # +-10 the loop saturates for long and diverges (|x| > 2000 at 10 s): it needs the range.
     sensors.dac_min_v: -500.0
     sensors.dac_max_v: 500.0
     sensors.dac_bits: 16
