@@ -1,0 +1,463 @@
+"""The recorder node: subscribes a list of topics raw (CDR bytes) and writes a rosbag2/MCAP bag.
+
+Nothing is deserialized in the hot path: subscriptions are created with ``raw=True``, the bytes
+go straight to :class:`~dz_control.bag.BagWriter`, and the header stamp is read from its fixed
+CDR offset (:func:`~dz_control.bag.header_stamp_ns`). Log time is the rmw receive time
+(``received_timestamp`` of the message info), publish time the publisher's send time, and the
+publisher's sequence number is stored per message; header stamps carry the sample time.
+
+Loss accounting, reported at :meth:`Recorder.close` (log and ``metadata.yaml`` custom_data
+``dz_servo.recorder``):
+
+* ``sequence_gaps``: messages missing between consecutive publisher sequence numbers, i.e. lost
+  between the publisher and the bag (only for topics with a single publisher, as the message info
+  does not say which publisher sent a message);
+* ``stamp_gaps``: missing sample stamps on the periodic topics (``periodic_topics`` at
+  ``rate_hz``): samples the recorder never saw, whether lost or never sent;
+* ``duplicates`` and ``resets`` (stamp repeated or going back, e.g. the plant's ``~/reset``).
+
+Composable: :class:`Recorder` is a plain :class:`rclpy.node.Node`; add it to the executor of a
+run before the plant starts, wait for :meth:`Recorder.all_matched`, and call
+:meth:`Recorder.close` when done (then ``destroy_node``).
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import rclpy
+import yaml
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
+
+from dz_control.bag import BagError, BagWriter, header_stamp_ns, typestore
+from dz_plant.errors import ParameterError
+from dz_plant.ros_params import overrides_from_mapping
+
+__all__ = ['DEFAULT_TOPICS', 'KNOWN_TYPES', 'Recorder', 'TopicStats', 'main']
+
+DEFAULT_TOPICS = ('joint_states', 'drive/command', 'controller/analysis', 'diagnostics',
+                  '/clock', '/parameter_events')
+#: Types of the project's topics (interfaces.md), so they are subscribed at construction,
+#: before the plant publishes its first state, instead of after graph discovery.
+KNOWN_TYPES = {
+    'joint_states': 'sensor_msgs/msg/JointState',
+    'drive/command': 'sensor_msgs/msg/JointState',
+    'controller/analysis': 'sensor_msgs/msg/JointState',
+    'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
+}
+_PERIODIC = ('joint_states', 'drive/command', 'controller/analysis')
+_STAMPED_FIRST = ('std_msgs/msg/Header', 'builtin_interfaces/msg/Time')
+
+
+@dataclass
+class TopicStats:
+    """Per-topic reception counters (see the module docstring).
+
+    Attributes:
+        topic: Fully qualified name.
+        msgtype: ROS 2 type.
+        received: Messages received and written.
+        sequence_gaps: Messages missing in the publisher sequence.
+        stamp_gaps: Missing sample stamps (periodic topics only).
+        duplicates: Repeated stamps.
+        resets: Stamps going back.
+        publishers: Publishers matched when the topic was registered.
+        first_stamp: First header stamp (ns), -1 before any.
+        last_stamp: Last header stamp (ns), -1 before any.
+    """
+
+    topic: str
+    msgtype: str
+    received: int = 0
+    sequence_gaps: int = 0
+    stamp_gaps: int = 0
+    duplicates: int = 0
+    resets: int = 0
+    publishers: int = 0
+    first_stamp: int = -1
+    last_stamp: int = -1
+    _last_seq: int = field(default=-1, repr=False)
+    _period_ns: int = field(default=0, repr=False)
+    _stamped: bool = field(default=False, repr=False)
+    _periodic: bool = field(default=False, repr=False)
+    _topic_id: int = field(default=0, repr=False)
+    _take: Any = field(default=None, repr=False)
+
+    def summary(self) -> dict[str, int | str]:
+        """The counters as a plain dict (for YAML and JSON)."""
+        return {'type': self.msgtype, 'received': self.received,
+                'sequence_gaps': self.sequence_gaps, 'stamp_gaps': self.stamp_gaps,
+                'duplicates': self.duplicates, 'resets': self.resets,
+                'publishers': self.publishers}
+
+
+def _to_rosbags_qos(profile: QoSProfile) -> Qos:
+    def dur(d: Any) -> QosTime:
+        ns = int(d.nanoseconds) if hasattr(d, 'nanoseconds') else 0
+        # rmw reports "infinite" as a huge duration; rosbag2 writes 0 for the default.
+        if ns >= 2**63 - 1 or ns < 0:
+            ns = 0
+        return QosTime(*divmod(ns, 1_000_000_000))
+
+    def enum(cls: Any, value: Any) -> Any:
+        try:
+            return cls[value.name]
+        except KeyError:
+            return cls.UNKNOWN
+    return Qos(enum(QosHistory, profile.history), int(profile.depth),
+               enum(QosReliability, profile.reliability), enum(QosDurability, profile.durability),
+               dur(profile.deadline), dur(profile.lifespan),
+               enum(QosLiveliness, profile.liveliness), dur(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def _message_class(msgtype: str) -> Any:
+    pkg, _, name = msgtype.partition('/msg/')
+    if not name:
+        raise ParameterError(f'topics: type must look like pkg/msg/Type, got {msgtype!r}')
+    try:
+        return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    except (ImportError, AttributeError):
+        raise ParameterError(f'topics: message type {msgtype!r} is not installed') from None
+
+
+class Recorder(Node):
+    """Record topics into a rosbag2/MCAP bag (see the module docstring).
+
+    Parameters (ROS): ``topics`` (names, or ``name:pkg/msg/Type``; unknown types are found by
+    graph discovery), ``output_dir`` (parent directory, default ``bags``), ``bag_name`` (default
+    ``recording-<UTC time>``), ``param_files`` (files embedded in custom_data),
+    ``periodic_topics`` and ``rate_hz`` (stamp gap check; ``rate_hz = 0`` infers the period from
+    the first two stamps), ``queue_depth``, ``chunk_interval_s``, ``chunk_size``,
+    ``compression``, ``split_duration_s``, ``split_size_mb``, ``drain_max`` (messages taken per
+    callback beyond the first, 0 = one per callback), ``duration_s`` (for ``main``: stop
+    after this much wall time, 0 = until a signal).
+
+    Args:
+        node_name: Node name (default ``recorder``).
+        parameter_overrides: Mapping or rclpy ``Parameter`` list.
+        **kwargs: Passed to :class:`rclpy.node.Node` (e.g. ``context=``).
+
+    Raises:
+        ParameterError: A parameter is invalid; the message names it.
+        BagError: The bag directory exists or cannot be created.
+    """
+
+    def __init__(self, node_name: str = 'recorder',
+                 parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
+                 **kwargs: Any) -> None:
+        if isinstance(parameter_overrides, Mapping):
+            parameter_overrides = overrides_from_mapping(parameter_overrides)
+        super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
+        p = self._declare_all()
+        self.duration_s = float(p['duration_s'])
+        self.bag_path = Path(p['output_dir']) / (
+            p['bag_name'] or f'recording-{datetime.now(timezone.utc):%Y%m%dT%H%M%SZ}')
+        custom = {'dz_servo.recorder_parameters': yaml.safe_dump(p, sort_keys=True)}
+        for name in p['param_files']:
+            try:
+                custom[f'dz_servo.params.{Path(name).name}'] = Path(name).read_text()
+            except OSError as err:
+                raise ParameterError(f'param_files: cannot read {name!r}: {err}') from None
+        self.bag = BagWriter(self.bag_path, chunk_size=int(p['chunk_size']),
+                             chunk_interval_s=float(p['chunk_interval_s']),
+                             compression=str(p['compression']),
+                             split_duration_s=float(p['split_duration_s']),
+                             split_size_bytes=int(float(p['split_size_mb']) * 1e6),
+                             custom_data=custom)
+        self._rate_hz = float(p['rate_hz'])
+        self._depth = int(p['queue_depth'])
+        self._drain = int(p['drain_max'])
+        self._periodic = {self.resolve_topic_name(t) for t in p['periodic_topics']}
+        self._lock = threading.Lock()
+        self.stats: dict[str, TopicStats] = {}
+        self._subs: dict[str, Any] = {}
+        self._pending: list[str] = []
+        self._closed = False
+        self._report: dict[str, Any] | None = None
+        for entry in p['topics']:
+            name, _, msgtype = entry.partition(':')
+            msgtype = msgtype or KNOWN_TYPES.get(name, '')
+            full = self.resolve_topic_name(name)
+            if msgtype:
+                self._subscribe(full, msgtype)
+            else:
+                self._pending.append(full)
+        period = float(p['chunk_interval_s']) / 2
+        self._flush_timer = self.create_timer(period, self._on_flush_timer)
+        self._discovery_timer = (self.create_timer(0.2, self._discover) if self._pending
+                                 else None)
+        self.get_logger().info(f'recording {sorted(self.stats) + self._pending} to '
+                               f'{self.bag_path}')
+
+    # -- parameters ------------------------------------------------------------------------
+    def _declare_all(self) -> dict[str, Any]:
+        defaults: dict[str, Any] = {
+            'topics': list(DEFAULT_TOPICS), 'output_dir': 'bags', 'bag_name': '',
+            'param_files': [''], 'periodic_topics': list(_PERIODIC), 'rate_hz': 2000.0,
+            'queue_depth': 1000, 'chunk_interval_s': 0.5, 'chunk_size': 1024 * 1024,
+            'compression': 'zstd', 'split_duration_s': 0.0, 'split_size_mb': 0.0,
+            'duration_s': 0.0, 'drain_max': 256,
+        }
+        out: dict[str, Any] = {}
+        for name, default in defaults.items():
+            # Numbers are dynamically typed so that 'rate_hz:=2000' (an integer) is accepted.
+            numeric = isinstance(default, (int, float))
+            value = self.declare_parameter(
+                name, default, ParameterDescriptor(dynamic_typing=numeric)).value
+            if numeric:
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ParameterError(f'{name} must be a number, got {value!r}')
+                value = type(default)(value)
+            elif type(value) is not type(default):
+                raise ParameterError(f'{name} must be a {type(default).__name__}, got {value!r}')
+            out[name] = value
+        # An empty string list cannot be typed by a default; [''] stands for "none".
+        out['param_files'] = [f for f in out['param_files'] if f]
+        for key in ('rate_hz', 'split_duration_s', 'split_size_mb', 'duration_s'):
+            if out[key] < 0:
+                raise ParameterError(f'{key} must be >= 0, got {out[key]}')
+        if out['drain_max'] < 0:
+            raise ParameterError(f"drain_max must be >= 0, got {out['drain_max']}")
+        for key in ('queue_depth', 'chunk_size', 'chunk_interval_s'):
+            if out[key] <= 0:
+                raise ParameterError(f'{key} must be > 0, got {out[key]}')
+        if out['compression'] not in ('zstd', 'lz4', 'none'):
+            raise ParameterError(f"compression must be zstd, lz4 or none, got "
+                                 f"{out['compression']!r}")
+        if not out['topics']:
+            raise ParameterError('topics must name at least one topic')
+        return out
+
+    # -- subscriptions ---------------------------------------------------------------------
+    def _subscribe(self, topic: str, msgtype: str) -> None:
+        if topic in self.stats:
+            return
+        cls = _message_class(msgtype)
+        if msgtype not in typestore().fielddefs:
+            raise ParameterError(f'topics: {msgtype!r} is not in the Jazzy typestore')
+        publishers = self.get_publishers_info_by_topic(topic)
+        # Best effort only when every known publisher is best effort: a reliable subscription
+        # would not match them, and a best-effort one could drop samples of reliable ones.
+        best_effort = bool(publishers) and all(
+            i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in publishers)
+        transient = bool(publishers) and all(
+            i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in publishers)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self._depth,
+                         reliability=(ReliabilityPolicy.BEST_EFFORT if best_effort
+                                      else ReliabilityPolicy.RELIABLE),
+                         durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient
+                                     else DurabilityPolicy.VOLATILE),
+                         liveliness=LivelinessPolicy.AUTOMATIC)
+        fields = typestore().fielddefs[msgtype][1]
+        stats = TopicStats(topic, msgtype)
+        stats._stamped = bool(fields) and fields[0][1][1] in _STAMPED_FIRST
+        stats._periodic = stats._stamped and topic in self._periodic
+        if self._rate_hz > 0:
+            stats._period_ns = round(1e9 / self._rate_hz)
+        self.stats[topic] = stats
+        sub = self.create_subscription(
+            cls, topic, lambda data, info, s=stats: self._on_message(s, data, info), qos,
+            raw=True)
+        self._subs[topic] = sub
+        stats._take = lambda s=sub: self._take(s)
+
+    def _discover(self) -> None:
+        if not self._pending:
+            return
+        types = dict(self.get_topic_names_and_types())
+        for topic in list(self._pending):
+            if types.get(topic):
+                try:
+                    self._subscribe(topic, types[topic][0])
+                except ParameterError as err:
+                    self.get_logger().error(f'not recording {topic}: {err}')
+                self._pending.remove(topic)
+
+    def _register(self, stats: TopicStats) -> None:
+        """Add the topic to the bag with the offered QoS of its publishers (first message)."""
+        infos = self.get_publishers_info_by_topic(stats.topic)
+        stats.publishers = len(infos)
+        qos = [_to_rosbags_qos(i.qos_profile) for i in infos]
+        stats._topic_id = self.bag.add_topic(stats.topic, stats.msgtype, qos=qos)
+
+    # -- hot path --------------------------------------------------------------------------
+    def _on_message(self, stats: TopicStats, data: bytes, info: Mapping[str, int]) -> None:
+        self._write(stats, data, info)
+        # Drain what else is queued on this subscription in the same callback: an executor
+        # round trip costs ~100 us in rclpy, ten times the write, so without this the recorder
+        # falls behind at ~8k msg/s (measured; see bags/README.md).
+        for _ in range(self._drain):
+            taken = stats._take()
+            if taken is None:
+                break
+            self._write(stats, taken[0], taken[1])
+
+    @staticmethod
+    def _take(sub: Any) -> tuple[bytes, Mapping[str, int]] | None:
+        try:
+            with sub.handle:
+                return sub.handle.take_message(sub.msg_type, True)
+        except Exception:  # noqa: BLE001 (destroyed handle at shutdown: stop draining)
+            return None
+
+    def _write(self, stats: TopicStats, data: bytes, info: Mapping[str, int]) -> None:
+        log_time = info.get('received_timestamp') or time.time_ns()
+        seq = int(info.get('publication_sequence_number') or 0)
+        with self._lock:
+            if self._closed:
+                return
+            if not stats._topic_id:
+                self._register(stats)
+            if seq and stats.publishers == 1:
+                if stats._last_seq >= 0 and seq > stats._last_seq + 1:
+                    stats.sequence_gaps += seq - stats._last_seq - 1
+                stats._last_seq = seq
+            if stats._stamped and len(data) >= 12:
+                self._check_stamp(stats, data)
+            stats.received += 1
+            self.bag.write(stats._topic_id, log_time, data,
+                           publish_time=info.get('source_timestamp') or log_time,
+                           sequence=seq)
+
+    @staticmethod
+    def _check_stamp(stats: TopicStats, data: bytes) -> None:
+        stamp = header_stamp_ns(data)
+        last = stats.last_stamp
+        if last < 0:
+            stats.first_stamp = stamp
+        elif stamp == last:
+            stats.duplicates += 1
+        elif stamp < last:
+            stats.resets += 1
+        elif stats._periodic:
+            if not stats._period_ns:
+                stats._period_ns = stamp - last  # rate_hz = 0: first interval is the period
+            else:
+                # round(): tolerate stamps that jitter by less than half a period.
+                missing = round((stamp - last) / stats._period_ns) - 1
+                if missing > 0:
+                    stats.stamp_gaps += missing
+        stats.last_stamp = stamp
+
+    def _on_flush_timer(self) -> None:
+        with self._lock:
+            if not self._closed:
+                self.bag.flush_if_stale(time.time_ns())
+
+    # -- run control -----------------------------------------------------------------------
+    def matched(self) -> dict[str, int]:
+        """Publishers matched per subscribed topic (for a run to wait before starting)."""
+        return {t: s.get_publisher_count() for t, s in self._subs.items()}
+
+    def all_matched(self, topics: Sequence[str] | None = None) -> bool:
+        """True when every topic of ``topics`` (default: the periodic ones) has a publisher."""
+        counts = self.matched()
+        wanted = ([self.resolve_topic_name(t) for t in topics] if topics is not None
+                  else sorted(self._periodic))
+        return all(counts.get(t, 0) > 0 for t in wanted)
+
+    @property
+    def received(self) -> dict[str, int]:
+        """Messages written per topic so far."""
+        return {t: s.received for t, s in self.stats.items()}
+
+    def report(self) -> dict[str, Any]:
+        """Per-topic counters and the total loss (see the module docstring)."""
+        topics = {t: s.summary() for t, s in sorted(self.stats.items())}
+        return {
+            'bag': str(self.bag_path),
+            'topics': topics,
+            'not_discovered': list(self._pending),
+            'sequence_gaps': sum(s.sequence_gaps for s in self.stats.values()),
+            'stamp_gaps': sum(s.stamp_gaps for s in self.stats.values()),
+        }
+
+    def close(self) -> dict[str, Any]:
+        """Stop recording, write the loss report into the bag, close it. Idempotent.
+
+        Returns:
+            :meth:`report` as written to ``metadata.yaml`` custom_data ``dz_servo.recorder``.
+        """
+        with self._lock:
+            if self._closed:
+                assert self._report is not None
+                return self._report
+            self._closed = True
+            for stats in self.stats.values():
+                if not stats._topic_id:  # subscribed but silent: still listed, with 0
+                    try:
+                        self._register(stats)
+                    except Exception:  # noqa: BLE001 (graph gone at shutdown: keep the bag)
+                        stats._topic_id = self.bag.add_topic(stats.topic, stats.msgtype)
+            report = self.report()
+            self.bag.set_custom_data('dz_servo.recorder', yaml.safe_dump(report, sort_keys=False))
+            self.bag.close()
+            self._report = report
+        lost = report['sequence_gaps'] + report['stamp_gaps']
+        counts = ', '.join(f'{t}={s["received"]}' for t, s in report['topics'].items())
+        log = self.get_logger()
+        msg = f'closed {self.bag_path}: {counts}'
+        if lost or report['not_discovered']:
+            log.warning(f'{msg}; LOSS: {report["sequence_gaps"]} sequence gap(s), '
+                        f'{report["stamp_gaps"]} missing stamp(s), '
+                        f'never seen: {report["not_discovered"]}')
+        else:
+            log.info(f'{msg}; no gaps')
+        return report
+
+    def destroy_node(self) -> None:
+        """Close the bag (if still open) before the subscriptions go away."""
+        self.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Executable ``record`` / ``dz-record``: record until SIGINT/SIGTERM or ``duration_s``.
+
+    Returns:
+        0 on a clean close, 2 on invalid parameters.
+    """
+    rclpy.init(args=args)
+    try:
+        node = Recorder()
+    except (ParameterError, BagError) as err:
+        print(f'record: {err}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        if node.duration_s > 0:
+            end = time.monotonic() + node.duration_s
+            while rclpy.ok() and time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+        else:
+            executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        # rclpy's SIGINT/SIGTERM handlers shut the context down; the bag is closed regardless.
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
