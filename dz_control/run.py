@@ -31,7 +31,7 @@ from dz_control.metrics import summarize
 from dz_control.scenario import load_scenario, scenario_path
 from dz_plant.errors import ParameterError
 
-__all__ = ['RunResult', 'main', 'run_scenario', 'write_json_atomic']
+__all__ = ['RunResult', 'main', 'run_scenario', 'select_controller', 'write_json_atomic']
 
 SUMMARY_KEYS = ('tracking_rmse', 'max_error', 'control_rmse', 'tv_command', 'late', 'rejected')
 
@@ -74,6 +74,18 @@ def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
         raise
 
 
+def select_controller(ctrl: dict[str, Any], name: str) -> None:
+    """Switch a controller section to ``name``.
+
+    The file's ``gains.*`` belong to the file's controller; when the controller changes they are
+    dropped, so the new one runs with its own (printed) gains unless ``--set`` gives others.
+    """
+    if ctrl.get('controller') != name:
+        for key in [k for k in ctrl if k.startswith('gains.')]:
+            del ctrl[key]
+    ctrl['controller'] = name
+
+
 def _apply_overrides(sections: dict[str, dict[str, Any]], args: argparse.Namespace) -> None:
     plant = sections.setdefault('plant', {})
     ctrl = sections.setdefault('controller', {})
@@ -83,7 +95,7 @@ def _apply_overrides(sections: dict[str, dict[str, Any]], args: argparse.Namespa
     if args.clock_mode is not None:
         plant['clock_mode'] = args.clock_mode
     if args.controller is not None:
-        ctrl['controller'] = args.controller
+        select_controller(ctrl, args.controller)
     if args.inverse is not None:
         ctrl['inverse'] = args.inverse
     for item in args.set or []:
