@@ -35,7 +35,11 @@ Discrete-time choices (the paper gives continuous laws and a 2 kHz loop):
   ``h_r^2 / (4 eps)``. The robust gain grows with ``||phi||^2`` and ``phi`` contains
   ``k_z e'``, so a large velocity error raises the loop gain quadratically; in a 2 kHz loop that
   is a positive feedback from error to gain which can leave the discrete stability region. The
-  paper does not cap it; ``config/pmsm.yaml`` documents whether the scenario does.
+  paper does not cap it (default 0). Measured: with the printed values the PMSM scenario leaves
+  the region after ~0.16 s and ends in a +-10 V bang-bang limit cycle; the linearized loop (ZOH,
+  backward-difference velocity) is stable for a total gain on ``z`` below ~76 at
+  ``theta_hat_1 = 0.06``, so ``config/pmsm.yaml`` caps ``k_r`` at 40 (test_adaptive.py).
+* ``m_d`` (eq. 27) prints ``[1, x1, x_eq]``; we read ``x_eq`` as ``x2eq``, the only such symbol.
 """
 from __future__ import annotations
 
