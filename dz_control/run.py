@@ -77,10 +77,14 @@ def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
 def select_controller(ctrl: dict[str, Any], name: str) -> None:
     """Switch a controller section to ``name``.
 
-    The file's ``gains.*`` belong to the file's controller; when the controller changes they are
-    dropped, so the new one runs with its own (printed) gains unless ``--set`` gives others.
+    The file's ``gains.*`` belong to the file's controller. When the new controller has another
+    gain set (PDDZ -> PD) they are dropped, so it runs with its own printed gains unless
+    ``--set`` gives others; when it shares the gain set (AFRC -> ARC, the paper's "same
+    parameters where they have the same meaning") they are kept.
     """
-    if ctrl.get('controller') != name:
+    from dz_control.controllers import controller_class
+    old = ctrl.get('controller', 'afrc')
+    if old != name and controller_class(old).params_type is not controller_class(name).params_type:
         for key in [k for k in ctrl if k.startswith('gains.')]:
             del ctrl[key]
     ctrl['controller'] = name

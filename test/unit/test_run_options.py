@@ -1,0 +1,29 @@
+"""dz-run's parameter overrides (no ROS needed)."""
+from __future__ import annotations
+
+import pytest
+
+from dz_control.run import select_controller
+from dz_control.scenario import load_scenario
+
+
+def test_switch_to_controller_with_other_gains_drops_file_gains():
+    ctrl = load_scenario('cart_pendulum')['controller']
+    assert ctrl['controller'] == 'pddz'
+    select_controller(ctrl, 'pd_gravity')
+    assert ctrl['controller'] == 'pd_gravity'
+    assert not any(k.startswith('gains.') for k in ctrl)
+
+
+def test_switch_between_controllers_sharing_gains_keeps_them():
+    ctrl = load_scenario('pmsm')['controller']
+    cap = ctrl['gains.robust_gain_limit']
+    select_controller(ctrl, 'arc')
+    assert ctrl['controller'] == 'arc'
+    assert ctrl['gains.robust_gain_limit'] == cap
+
+
+def test_unknown_controller_is_named():
+    from dz_plant.errors import ParameterError
+    with pytest.raises(ParameterError, match='controller must be one of'):
+        select_controller(load_scenario('pmsm')['controller'], 'lqr')
