@@ -1,4 +1,5 @@
-# Scenario: Furuta pendulum of paper 000 (Rubio et al. 2013, section 5.2, Example 2), SPEC section 3.
+# Scenario: Furuta pendulum of paper 000 (Rubio et al. 2013, section 5.2, Example 2),
+# SPEC section 3.
 # One section per node; pass the whole file with --ros-args --params-file config/furuta.yaml.
 #
 # The paper gives no dead-zone, initial state, set point, sample rate or integrator; the choices
@@ -16,7 +17,7 @@ plant:
     joint_prefix: ''
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
     # True dead-zone of the amplifier (not in the paper). v stays a voltage: an amplifier gain of
-    # about 5 N m/V maps the +-10 V DAC to about +-50 N m, covering the printed gains' largest demand
+    # about 5 N m/V maps the +-10 V DAC to +-50 N m, covering the printed gains' largest demand
     # (PD: K_p * 0.1 rad = 40 N m at t = 0, i.e. v = -9 V), so the rig's DAC limits are kept and
     # nothing saturates. Asymmetric like the PMSM's (m_n/m_p and b_n/b_p differ by ~10-20 %); the
     # band b_p - b_n = 0.18 V hides up to m_p b_p = 0.5 N m, the P action of 2.5 mrad at K_p = 200:
@@ -31,14 +32,17 @@ plant:
     deadzone.b_n_amp: 0.0
     deadzone.omega: 1.0          # rad/s (unused while all amplitudes are 0)
     deadzone.phase: 0.0          # rad
-    # theta0 (rad), theta1 (rad) and their rates. At rest, pendulum tilted 0.1 rad: the paper's Figs.
-    # 6b/7 (11b/12) show the angle error starting near 0.1 rad and staying in -0.1..0.15 rad.
+    # theta0 (rad), theta1 (rad) and their rates. At rest, pendulum tilted 0.1 rad:
+    # the paper's Figs. 6b/7 (11b/12) show the angle error starting near 0.1 rad and staying in
+    # -0.1..0.15 rad.
+    # The law does not feed back x11, which drifts (~ -10 m cart, -14 rad arm in 10 s; the
+    # paper's Figs. 6a/11a show +10..15, the sign flip being our mirrored angle axis).
     initial_state: [0.0, 0.1, 0.0, 0.0]
     # Paper 000 section 5.2, Example 2 values.
     physics.arm_inertia: 0.5                # I0 (kg m^2)
     physics.pendulum_inertia: 0.5           # J1 (kg m^2)
     physics.pendulum_mass: 0.24             # m1 (kg)
-    physics.arm_mass: 0.34                  # m2 (kg); not in the printed M (taken as part of I0), unused
+    physics.arm_mass: 0.34                  # m2 (kg); not in the printed M (part of I0): unused
     physics.arm_length: 0.293               # L0 (m)
     physics.pendulum_length: 0.28           # l1 (m)
     physics.gravity: 9.81                   # g (m/s^2)

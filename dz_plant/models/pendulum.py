@@ -73,7 +73,8 @@ def _symmetric2(m11: NDArray[np.float64] | float, m12: NDArray[np.float64],
     return out
 
 
-def christoffel_coriolis(dm_dq: NDArray[np.float64], qd: NDArray[np.float64]) -> NDArray[np.float64]:
+def christoffel_coriolis(dm_dq: NDArray[np.float64],
+                         qd: NDArray[np.float64]) -> NDArray[np.float64]:
     """Coriolis/centripetal matrix from the gradient of the inertia matrix.
 
     ``C_kj = sum_i c_ijk qd_i`` with the Christoffel symbols
@@ -264,7 +265,7 @@ class CartPendulum(PendulumModel):
         return np.array([self.params.cart_damping, self.params.pendulum_damping])
 
     def default_initial_state(self) -> NDArray[np.float64]:
-        """Cart at rest at 0, pendulum at rest tilted 0.1 rad (the paper's figures start near it)."""
+        """Cart at rest at 0, pendulum at rest tilted 0.1 rad (where the paper's figures start)."""
         return np.array([0.0, 0.1, 0.0, 0.0])
 
 
@@ -342,5 +343,5 @@ class Furuta(PendulumModel):
         return np.array([self.params.arm_damping, self.params.pendulum_damping])
 
     def default_initial_state(self) -> NDArray[np.float64]:
-        """Arm at rest at 0, pendulum at rest tilted 0.1 rad (the paper's figures start near it)."""
+        """Arm at rest at 0, pendulum at rest tilted 0.1 rad (where the paper's figures start)."""
         return np.array([0.0, 0.1, 0.0, 0.0])

@@ -34,12 +34,14 @@ def _furuta_m(th: float) -> np.ndarray:
     m11 = p.arm_inertia + p.pendulum_mass * (p.arm_length ** 2
                                              + p.pendulum_length ** 2 * np.sin(th) ** 2)
     m12 = -p.pendulum_mass * p.pendulum_length * p.arm_length * np.cos(th)
-    return np.array([[m11, m12], [m12, p.pendulum_inertia + p.pendulum_mass * p.pendulum_length ** 2]])
+    m22 = p.pendulum_inertia + p.pendulum_mass * p.pendulum_length ** 2
+    return np.array([[m11, m12], [m12, m22]])
 
 
 @pytest.mark.parametrize('cls, expected', [(CartPendulum, _cart_m), (Furuta, _furuta_m)])
 @pytest.mark.parametrize('th', [0.0, 0.1, -0.7, 2.0, np.pi])
-def test_mass_matrix_and_gravity_match_the_spec(cls: type[PendulumModel], expected, th: float) -> None:
+def test_mass_matrix_and_gravity_match_the_spec(cls: type[PendulumModel], expected,
+                                                th: float) -> None:
     model = cls()
     q = np.array([0.3, th])
     np.testing.assert_allclose(model.mass_matrix(q), expected(th), atol=1e-15)
@@ -176,7 +178,9 @@ def test_energy_is_conserved_without_input_and_friction(cls: type[PendulumModel]
                                                         x0: list[float]) -> None:
     """u = 0 (command 0 V inside the band) and B = 0: relative energy drift < 1e-6 over 10 s.
 
-    The pendulum swings over the top (th' = 2 rad/s), so the Coriolis terms are exercised."""
+    The pendulum swings over the top (th' = 2 rad/s), so the Coriolis terms are exercised. Note
+    energy alone does not pin C down (any C with q'^T (M'/2 - C) q' = 0 conserves it, C_bar too);
+    the Lagrange test above does."""
     model = cls()
     sim = PlantSimulator(model, DeadZone(5.0, 0.1, 4.5, -0.08), dt=2e-3, substeps=2,
                          sensors=IDEAL, initial_state=x0)
