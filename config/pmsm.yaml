@@ -92,3 +92,30 @@ controller:
 run:
   ros__parameters:
     duration_s: 10.0             # s of sim time per run (the paper's figures show ~10 s)
+identify:
+  ros__parameters:
+    # Blocked-rotor staircase of paper 002 section 4.2 (the paper gives no sweep settings).
+    # Levels are k * step_v within [v_min, v_max], up then down, `repeats` times: 61 levels,
+    # 243 steps, 17.18 s of sim time with these values. The band is 0.145 V wide, so +-0.3 V
+    # gives 22/24 levels on the active branches (torque up to 7.7/8.9 N m, rotor blocked).
+    sweep.v_min: -0.3            # V
+    sweep.v_max: 0.3             # V
+    # 32 LSB of the 16-bit +-10 V DAC (10/1024 V): every level is an exact DAC code, so the
+    # fit sees the voltage the amplifier got (a 10 mV step would be off by up to 0.15 mV).
+    sweep.step_v: 0.009765625    # V
+    # The simulated amplifier has no current-loop lag; 20 ms covers a realtime loop's transport
+    # delay (40 samples) with margin. The averaged 50 ms (100 samples) bring the 0.02 N m
+    # sensor noise to 2 mN m per step.
+    sweep.settle_s: 0.02         # s, discarded at the start of each step
+    sweep.hold_s: 0.05           # s, averaged
+    sweep.repeats: 2             # up-down cycles
+    sweep.zero_s: 0.05           # s of 0 V before and after, so the rotor is released at rest
+    output: ''                   # '' = log only; dz-identify --output PATH writes the file
+    controller_node: controller  # section written to the output file
+    joint: ''                    # '' = the plant's only joint (pmsm: motor)
+    lock_service: plant/lock_rotor
+    service_timeout_s: 10.0      # s
+    state_timeout_s: 5.0         # s
+    confidence: 0.95             # asymptotic covariance, Student-t
+    min_branch_points: 3         # distinct levels beyond each breakpoint
+    outlier_threshold: 4.0       # robust (MAD) sigmas; points beyond are trimmed

@@ -13,13 +13,16 @@ With the rotor blocked and the amplifier in current mode the torque sensor reads
 
 Fit method (the decisions the paper leaves open):
 
-* Start: for each side, profile the sum of squares over the breakpoint (for a fixed ``b`` the
-  slope is linear least squares in closed form), on a fine grid, vectorized.
+* Start: for each side, the exact global least-squares hinge by profiling over the breakpoint
+  (between two consecutive levels the active set is fixed and the fit is a linear regression in
+  closed form), vectorized; so noise-free data are recovered exactly.
 * Robust refinement: :func:`scipy.optimize.least_squares` on all four parameters with the
   ``soft_l1`` loss, scale = 1.4826 MAD of the start residuals.
 * Outliers: iterative trimming: points with ``|r| > outlier_threshold * sigma`` (``sigma`` the
-  MAD scale of the current residuals, default threshold 3.5) are dropped and the fit is redone by
-  ordinary (weighted) least squares, until the inlier set stops changing.
+  MAD scale of the current residuals; default 4, which a Gaussian point passes with probability
+  0.99994, so a 250-point sweep loses a good point only 1.5 % of the time) are dropped and the
+  fit is redone by ordinary (weighted) least squares, until the inlier set stops changing; more
+  than 25 % outliers is an error, not a fit.
 * Intervals: asymptotic covariance of that final least-squares fit,
   ``cov = s^2 (J^T W J)^-1`` with ``s^2`` the weighted residual variance on ``n - 4`` degrees of
   freedom, Student-t quantiles. For a continuous hinge this is the standard large-sample result
@@ -45,13 +48,14 @@ from scipy import optimize, stats
 
 from dz_control.errors import IdentificationError
 from dz_control.inverse import DeadZoneEstimate
-from dz_plant.deadzone import deadzone_output
+from dz_plant.config import ParamSpec, resolve
 from dz_plant.errors import ParameterError
 from dz_plant.simulator import PlantSimulator
 
-__all__ = ['PARAMETER_NAMES', 'DeadZoneFit', 'ReducedSweep', 'SweepRecord', 'SweepSchedule',
-           'design_sweep', 'fit_deadzone', 'identify', 'read_sweep_bag', 'reduce_sweep',
-           'run_sweep_offline', 'write_parameter_file']
+__all__ = ['DEFAULT_STEP_V', 'PARAMETER_NAMES', 'DeadZoneFit', 'IdentifyConfig', 'ReducedSweep', 'SweepRecord',
+           'SweepSchedule', 'design_sweep', 'fit_deadzone', 'identify', 'identify_config',
+           'identify_defaults', 'read_sweep_bag', 'reduce_sweep', 'run_sweep_offline',
+           'write_parameter_file']
 
 #: Order of the fitted parameters in arrays and covariances.
 PARAMETER_NAMES = ('m_p', 'b_p', 'm_n', 'b_n')
@@ -170,6 +174,90 @@ def design_sweep(v_min: float, v_max: float, step_v: float, settle_s: float, hol
         durations = np.concatenate(([zero_s], durations, [zero_s]))
     return SweepSchedule(levels=levels, durations=durations.astype(float),
                          settle_s=float(settle_s))
+
+
+# --------------------------------------------------------------------------------------------
+# Parameters of the identification node (``identify:`` section of the scenario files)
+# --------------------------------------------------------------------------------------------
+#: 32 LSB of the rig's PCI-1716 (16 bit over +-10 V, LSB = 20/65536 V): with this step every
+#: level ``k * step_v`` is an exact DAC code (0 V is code 32768), so the fit sees the voltage
+#: the amplifier really got, and 10/1024 is exact in binary floating point too.
+DEFAULT_STEP_V = 10.0 / 1024.0
+
+
+def identify_defaults() -> dict[str, ParamSpec]:
+    """Every parameter of the identification node with its default, description and range."""
+    return {
+        'sweep.v_min': ParamSpec(-0.3, 'lowest sweep voltage (V), < 0; must pass b_n by '
+                                 'min_branch_points levels', -10.0, 0.0),
+        'sweep.v_max': ParamSpec(0.3, 'highest sweep voltage (V), > 0; must pass b_p by '
+                                 'min_branch_points levels', 0.0, 10.0),
+        'sweep.step_v': ParamSpec(DEFAULT_STEP_V, 'voltage increment; levels are k * step_v (V)',
+                                  1e-6, 10.0),
+        'sweep.settle_s': ParamSpec(0.02, 'discarded start of each step (s)', 0.0, 60.0),
+        'sweep.hold_s': ParamSpec(0.05, 'averaged part of each step (s)', 1e-6, 60.0),
+        'sweep.repeats': ParamSpec(2, 'up-down cycles, averaged', 1, 1000),
+        'sweep.zero_s': ParamSpec(0.05, '0 V before and after the staircase (s)', 0.0, 60.0),
+        'output': ParamSpec('', 'parameter file to write (controller: deadzone.*); '
+                            "'' = only log the estimates"),
+        'controller_node': ParamSpec('controller', 'section name written to the output file'),
+        'joint': ParamSpec('', "actuated joint name; '' = the plant's only joint"),
+        'lock_service': ParamSpec('plant/lock_rotor', 'std_srvs/SetBool service blocking the '
+                                  'rotor (relative to the namespace)'),
+        'service_timeout_s': ParamSpec(10.0, 'wait this long for the lock service (s)',
+                                       0.0, 3600.0),
+        'state_timeout_s': ParamSpec(5.0, 'fail when no joint state arrives for this long (s)',
+                                     0.0, 3600.0),
+        'confidence': ParamSpec(0.95, 'level of the reported confidence intervals', 0.5, 0.9999),
+        'min_branch_points': ParamSpec(3, 'distinct levels needed on each active branch', 2, 1000),
+        'outlier_threshold': ParamSpec(4.0, 'trim points beyond this many robust sigmas',
+                                       1.0, 1e9),
+    }
+
+
+@dataclass(frozen=True)
+class IdentifyConfig:
+    """Validated settings of the identification node (see :func:`identify_defaults`)."""
+
+    schedule: SweepSchedule
+    output: str
+    controller_node: str
+    joint: str
+    lock_service: str
+    service_timeout_s: float
+    state_timeout_s: float
+    confidence: float
+    min_branch_points: int
+    outlier_threshold: float
+
+    @property
+    def fit_options(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`fit_deadzone`."""
+        return {'confidence': self.confidence, 'min_branch_points': self.min_branch_points,
+                'outlier_threshold': self.outlier_threshold}
+
+
+def identify_config(values: Mapping[str, Any]) -> IdentifyConfig:
+    """Validate flat identification parameters (defaults filled in) and design the sweep.
+
+    Raises:
+        ParameterError: naming the first invalid parameter.
+    """
+    r = resolve(values, identify_defaults())
+    schedule = design_sweep(r['sweep.v_min'], r['sweep.v_max'], r['sweep.step_v'],
+                            r['sweep.settle_s'], r['sweep.hold_s'], r['sweep.repeats'],
+                            r['sweep.zero_s'])
+    if not r['controller_node']:
+        raise ParameterError('controller_node must not be empty')
+    if not r['lock_service']:
+        raise ParameterError('lock_service must not be empty')
+    return IdentifyConfig(schedule=schedule, output=r['output'],
+                          controller_node=r['controller_node'], joint=r['joint'],
+                          lock_service=r['lock_service'],
+                          service_timeout_s=r['service_timeout_s'],
+                          state_timeout_s=r['state_timeout_s'], confidence=r['confidence'],
+                          min_branch_points=r['min_branch_points'],
+                          outlier_threshold=r['outlier_threshold'])
 
 
 # --------------------------------------------------------------------------------------------
@@ -534,7 +622,7 @@ def _check_monotonic(v: NDArray[np.float64], y: NDArray[np.float64], span: float
 
 def fit_deadzone(voltage: ArrayLike, torque: ArrayLike, weights: ArrayLike | None = None,
                  confidence: float = 0.95, min_branch_points: int = 3,
-                 outlier_threshold: float = 3.5) -> DeadZoneFit:
+                 outlier_threshold: float = 4.0) -> DeadZoneFit:
     """Fit ``DZ(V; m_p, b_p, m_n, b_n)`` to ``(V, T)`` points (see the module docstring).
 
     Args:

@@ -1,0 +1,367 @@
+"""The identification node: blocked-rotor voltage sweep, dead-zone fit, parameter file.
+
+Commissioning procedure of paper 002 section 4.2 (SPEC section 2), as a ROS 2 node (name
+``identify``):
+
+1. call ``plant/lock_rotor`` (``std_srvs/SetBool``, ``data = true``): the rotor is blocked, the
+   torque sensor reads ``DZ(V) + noise``;
+2. answer every ``joint_states`` message on ``drive/command`` with the staircase voltage of
+   :func:`~dz_control.identification.design_sweep` at the state's stamp (sim time since the
+   first answered state), stamped with the state's stamp: so the same code drives a lockstep
+   plant (which waits for exactly that answer) and a realtime one (which holds the newest);
+   the torque is the ``effort`` of the actuated joint;
+3. after the trailing 0 V, call ``lock_rotor`` with ``false``, then stop answering (in lockstep
+   the plant waits at its last state for whoever drives it next);
+4. reduce, fit (:func:`~dz_control.identification.identify`), log the estimates with their
+   intervals and the fit quality, and write ``output`` atomically (nothing is written when the
+   data cannot support a fit).
+
+``dz-identify --from-bag BAG`` skips 1-3 and fits a recorded sweep (``joint_states`` and
+``drive/command``), with the same parameters (``--ros-args --params-file ...`` works for both).
+
+The node only computes in callbacks (no blocking calls), so it composes with the plant in one
+executor; timeouts run on the steady clock, so they hold whatever ``use_sim_time`` says.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.task import Future
+from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool
+
+from dz_control.errors import IdentificationError
+from dz_control.identification import (DeadZoneFit, SweepRecord, identify, identify_config,
+                                       identify_defaults, read_sweep_bag, write_parameter_file)
+from dz_plant.errors import ParameterError
+from dz_plant.plant_node import STATE_QOS
+from dz_plant.ros_params import (declare_schema, overrides_from_mapping, stamp_to_ns,
+                                 undeclared_overrides)
+
+__all__ = ['IdentifyNode', 'main']
+
+#: Exit codes of :func:`main`.
+EXIT_OK, EXIT_FAILED, EXIT_BAD_PARAMETER = 0, 1, 2
+
+
+class IdentifyNode(Node):
+    """Blocked-rotor dead-zone identification (see the module docstring).
+
+    Args:
+        node_name: Node name (default ``identify``).
+        parameter_overrides: Parameters as a mapping or rclpy ``Parameter`` list.
+        offline: Only declare and validate the parameters (for ``--from-bag``): no topics,
+            no services, no sweep.
+        **kwargs: Passed to :class:`rclpy.node.Node` (``context``, ``namespace``...).
+
+    Attributes:
+        finished: Future completed with ``True`` (fit written/logged) or ``False`` (failed).
+        fit: The fit, once done.
+        error: What went wrong, when :attr:`finished` is ``False``.
+        record: The raw samples of the sweep, once done.
+        sweep_sim_s: Sim time spanned by the answered states (s), once done.
+
+    Raises:
+        ParameterError: when a parameter is invalid; the message names it.
+    """
+
+    def __init__(self, node_name: str = 'identify',
+                 parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
+                 offline: bool = False, **kwargs: Any) -> None:
+        if isinstance(parameter_overrides, Mapping):
+            parameter_overrides = overrides_from_mapping(parameter_overrides)
+        super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
+        specs = identify_defaults()
+        unknown = undeclared_overrides(self, specs)
+        if unknown:
+            raise ParameterError(f'unknown parameter(s): {", ".join(unknown)}')
+        self.config = identify_config(declare_schema(self, specs))
+        # Parameters are read once: a sweep half run with other settings would be meaningless.
+        self.add_on_set_parameters_callback(self._refuse_changes)
+        self.schedule = self.config.schedule
+        self.finished: Future = Future()
+        self.fit: DeadZoneFit | None = None
+        self.error: str | None = None
+        self.record: SweepRecord | None = None
+        self.sweep_sim_s = float('nan')
+        self._phase = 'offline' if offline else 'wait_service'
+        if offline:
+            return
+
+        self._joint = self.config.joint
+        self._effort_index: int | None = None
+        self._t0_ns: int | None = None
+        self._last_answered_ns: int | None = None
+        self._pending: JointState | None = None
+        self._cmd_t: list[int] = []
+        self._cmd_v: list[float] = []
+        self._state_t: list[int] = []
+        self._torque: list[float] = []
+        self._cmd = JointState()
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._started_wall = time.monotonic()
+        self._last_state_wall = time.monotonic()
+
+        self._pub = self.create_publisher(JointState, 'drive/command', STATE_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        self._lock_client = self.create_client(SetBool, self.config.lock_service)
+        self._timer = self.create_timer(0.02, self._tick, clock=steady)
+        self.get_logger().info(
+            f'identify: sweep {self.schedule.duration_s:.3f} s of sim time, '
+            f'{len(self.schedule.levels)} steps over [{self.schedule.levels.min():.6g}, '
+            f'{self.schedule.levels.max():.6g}] V; locking via {self._lock_client.srv_name}')
+
+    # -- parameters ---------------------------------------------------------------------------
+    def _refuse_changes(self, params: list[Any]) -> SetParametersResult:
+        if not hasattr(self, 'config'):
+            return SetParametersResult(successful=True)  # initial declaration
+        return SetParametersResult(successful=False,
+                                   reason='identify parameters are read-only once started')
+
+    # -- supervision (steady clock) -----------------------------------------------------------
+    def _tick(self) -> None:
+        now = time.monotonic()
+        if self._phase == 'wait_service':
+            if self._lock_client.service_is_ready():
+                self._phase = 'locking'
+                self._call_lock(True)
+            elif now - self._started_wall > self.config.service_timeout_s:
+                self._fail(f'lock service {self._lock_client.srv_name} not available within '
+                           f'service_timeout_s = {self.config.service_timeout_s} s; is the plant '
+                           'running (and lock_service right)?', unlock=False)
+        elif self._phase in ('sweeping', 'locking', 'unlocking'):
+            silent = now - self._last_state_wall
+            if self._phase == 'sweeping' and silent > self.config.state_timeout_s:
+                self._fail(f'no joint state for state_timeout_s = '
+                           f'{self.config.state_timeout_s} s during the sweep')
+            elif self._phase in ('locking', 'unlocking') and \
+                    now - self._call_wall > self.config.service_timeout_s:
+                self._fail(f'{self._lock_client.srv_name} did not answer within '
+                           f'service_timeout_s = {self.config.service_timeout_s} s',
+                           unlock=self._phase == 'locking')
+
+    def _call_lock(self, lock: bool) -> None:
+        self._call_wall = time.monotonic()
+        future = self._lock_client.call_async(SetBool.Request(data=lock))
+        future.add_done_callback(self._on_locked if lock else self._on_unlocked)
+
+    def _on_locked(self, future: Future) -> None:
+        if self._phase != 'locking':
+            return
+        response = future.result()
+        if response is None or not response.success:
+            self._fail(f'the plant refused to lock the rotor: '
+                       f'{getattr(response, "message", "no response")}', unlock=False)
+            return
+        self.get_logger().info('rotor locked; sweeping')
+        self._phase = 'sweeping'
+        self._last_state_wall = time.monotonic()
+        if self._pending is not None:
+            # Lockstep: the plant has been waiting on this state since before the lock.
+            msg, self._pending = self._pending, None
+            self._answer(msg)
+
+    def _on_unlocked(self, future: Future) -> None:
+        if self._phase != 'unlocking':
+            return
+        response = future.result()
+        if response is None or not response.success:
+            self.get_logger().error('the plant did not release the rotor: '
+                                    f'{getattr(response, "message", "no response")}')
+        else:
+            self.get_logger().info('rotor released')
+        self._finish_sweep()
+
+    # -- the sweep ----------------------------------------------------------------------------
+    def _on_state(self, msg: JointState) -> None:
+        self._last_state_wall = time.monotonic()
+        if self._phase == 'locking' or self._phase == 'wait_service':
+            self._pending = msg   # answered once the rotor is locked
+            return
+        if self._phase in ('sweeping', 'unlocking'):
+            self._answer(msg)
+
+    def _answer(self, msg: JointState) -> None:
+        ns = stamp_to_ns(msg.header.stamp)
+        if self._last_answered_ns is not None:
+            if ns == self._last_answered_ns:
+                return            # every state is answered exactly once
+            if ns < self._last_answered_ns:
+                self._fail(f'the plant clock went back from {self._last_answered_ns * 1e-9:.4f} '
+                           f's to {ns * 1e-9:.4f} s (reset during the sweep); run it again')
+                return
+        if self._effort_index is None:
+            names = list(msg.name)
+            if not self._joint:
+                if len(names) != 1:
+                    self._fail(f'the plant has joints {names}: set the joint parameter to the '
+                               'actuated one')
+                    return
+                self._joint = names[0]
+            if self._joint not in names:
+                self._fail(f'joint {self._joint!r} not in the plant\'s joints {names}; fix the '
+                           'joint parameter')
+                return
+            self._effort_index = names.index(self._joint)
+            self._cmd.name = [self._joint]
+        if self._t0_ns is None:
+            self._t0_ns = ns
+        t = (ns - self._t0_ns) * 1e-9
+        voltage = float(self.schedule.voltage_at(t))
+        self._cmd.header.stamp = msg.header.stamp
+        self._cmd.effort = [voltage]
+        self._pub.publish(self._cmd)
+        self._last_answered_ns = ns
+        self._cmd_t.append(ns)
+        self._cmd_v.append(voltage)
+        if len(msg.effort) > self._effort_index:
+            self._state_t.append(ns)
+            self._torque.append(float(msg.effort[self._effort_index]))
+        if self._phase == 'sweeping' and t >= self.schedule.duration_s - 1e-9:
+            # The trailing 0 V is done; keep answering 0 V until the plant confirms the release.
+            self._phase = 'unlocking'
+            self._call_lock(False)
+
+    def _finish_sweep(self) -> None:
+        self._phase = 'fitting'
+        self._timer.cancel()
+        record = SweepRecord(command_t=np.asarray(self._cmd_t, dtype=float) * 1e-9,
+                             command_v=np.asarray(self._cmd_v, dtype=float),
+                             state_t=np.asarray(self._state_t, dtype=float) * 1e-9,
+                             torque=np.asarray(self._torque, dtype=float))
+        self.record = record
+        self.sweep_sim_s = float(record.command_t[-1] - record.command_t[0]) if len(
+            record.command_t) else 0.0
+        header = [f'sweep: {len(self.schedule.levels)} steps, {self.sweep_sim_s:.4f} s of sim '
+                  f'time, joint {self._joint!r}']
+        self._conclude(record, header)
+
+    def _conclude(self, record: SweepRecord, header: Sequence[str]) -> None:
+        try:
+            fit = identify(record, self.schedule.settle_s, **self.config.fit_options)
+        except IdentificationError as err:
+            self._fail(f'identification failed, nothing written: {err}', unlock=False)
+            return
+        self.fit = fit
+        log = self.get_logger()
+        for line in header:
+            log.info(line)
+        for line in fit.summary_lines():
+            log.info(line)
+        if self.config.output:
+            try:
+                path = write_parameter_file(self.config.output, fit, self.config.controller_node,
+                                            header=header)
+            except (OSError, ParameterError) as err:
+                self._fail(f'could not write output {self.config.output}: {err}', unlock=False)
+                return
+            log.info(f'wrote {path} (use: --ros-args --params-file {path})')
+        else:
+            log.warning("output is '' : estimates logged only, no parameter file written")
+        self._phase = 'done'
+        if not self.finished.done():
+            self.finished.set_result(True)
+
+    def _fail(self, message: str, unlock: bool = True) -> None:
+        if self._phase in ('done', 'failed'):
+            return
+        self.error = message
+        self.get_logger().error(message)
+        if unlock and self._phase not in ('offline', 'wait_service'):
+            # Best effort: do not leave the rotor blocked behind a failed sweep.
+            self._lock_client.call_async(SetBool.Request(data=False))
+        self._phase = 'failed'
+        if hasattr(self, '_timer'):
+            self._timer.cancel()
+        if not self.finished.done():
+            self.finished.set_result(False)
+
+    # -- offline ------------------------------------------------------------------------------
+    def identify_bag(self, bag: str) -> bool:
+        """Fit a recorded sweep (``--from-bag``); write ``output`` as the live node would.
+
+        Returns:
+            Whether the fit succeeded (and the file, if any, was written).
+        """
+        try:
+            record, joint = read_sweep_bag(bag, joint=self.config.joint)
+        except IdentificationError as err:
+            self._fail(str(err), unlock=False)
+            return False
+        self.record = record
+        self.sweep_sim_s = float(np.ptp(record.command_t))
+        self._conclude(record, [f'bag: {bag}, joint {joint!r}, {len(record.command_t)} '
+                                f'commands over {self.sweep_sim_s:.4f} s of sim time'])
+        return self.fit is not None and self.error is None
+
+
+def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog='dz-identify',
+        description='Blocked-rotor dead-zone identification: sweep the plant (or read a bag), '
+                    'fit m_p, b_p, m_n, b_n, write a controller parameter file. ROS arguments '
+                    '(--ros-args -p sweep.v_max:=0.5 --params-file config/pmsm.yaml) pass through.')
+    parser.add_argument('--output', '-o', metavar='PATH',
+                        help='parameter file to write (overrides the output parameter)')
+    parser.add_argument('--from-bag', metavar='BAG',
+                        help='fit a recorded sweep (joint_states + drive/command) instead of '
+                             'running one')
+    return parser.parse_args(list(argv))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Executable ``identify`` / ``dz-identify``.
+
+    Args:
+        args: Full command line including the program name (as ``sys.argv``); ``None`` uses
+            ``sys.argv``.
+
+    Returns:
+        0 on success, 1 when the identification failed (nothing written), 2 on invalid
+        parameters or arguments.
+    """
+    argv = list(sys.argv if args is None else args)
+    try:
+        options = _parse_args(remove_ros_args(argv)[1:])
+    except SystemExit as err:      # argparse: --help (0) or bad arguments (2)
+        return int(err.code or 0)
+    context = rclpy.context.Context()
+    rclpy.init(args=argv, context=context)
+    overrides = {'output': options.output} if options.output else None
+    try:
+        node = IdentifyNode(parameter_overrides=overrides, offline=bool(options.from_bag),
+                            context=context)
+    except ParameterError as err:
+        print(f'identify: invalid parameter: {err}', file=sys.stderr)
+        rclpy.try_shutdown(context=context)
+        return EXIT_BAD_PARAMETER
+    try:
+        if options.from_bag:
+            ok = node.identify_bag(options.from_bag)
+        else:
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            try:
+                executor.spin_until_future_complete(node.finished)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                pass
+            ok = node.finished.done() and bool(node.finished.result())
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return EXIT_OK if ok else EXIT_FAILED
+
+
+if __name__ == '__main__':
+    sys.exit(main())
