@@ -1,0 +1,379 @@
+"""Run analysis from bags (no rclpy): load, align by header stamp, compute the run metrics.
+
+Signals and units, from the topics of interfaces.md:
+
+* ``joint_states``: position (rad or m), velocity (rad/s or m/s), effort (N m or N), per joint;
+* ``drive/command``: ``effort[0]``, the amplifier voltage V actually sent (after the inverse);
+* ``controller/analysis``: named values, ``reference``, ``reference_velocity``, ``error``,
+  ``effort_desired`` (u before the inverse, N m), ``voltage`` (V) and controller internals;
+* ``diagnostics``: the plant's counters (``rejected_commands``, ``late_ticks``...).
+
+Metrics (:class:`RunMetrics`), over the samples present in the bag:
+
+* tracking RMSE, eq. 27 ``sqrt(1/T integral(e^2) dt)``, with ``e`` the controller's ``error``
+  held over each sample period (zero-order hold, as the DAC holds the command), so a missing
+  sample does not bias it; on a gap-free grid this is :func:`dz_control.metrics.rmse`;
+* control RMSE the same for ``effort_desired`` (paper 000 computes it for ``e = u1``);
+* command total variation and chattering index of the sent voltage (:mod:`dz_control.metrics`);
+* saturation time: time with the voltage within ``1e-6`` V of a DAC limit (limits from the
+  plant parameters embedded in the bag, else +-10 V, the PCI-1716 range);
+* loop timing from receive (log) times: state rate, jitter of the state inter-arrival times
+  (std and p99 of ``|dt - period|``), command latency = command receive time minus receive
+  time of the state with the same stamp (p50, p99, max);
+* plant counters from the last plant diagnostics message.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from dz_control import metrics
+from dz_control.bag import BagReader, BagReport
+
+__all__ = ['RunData', 'RunMetrics', 'aligned_columns', 'compute_metrics', 'load_run',
+           'DEFAULT_DAC_LIMITS']
+
+#: +-10 V: the PCI-1716 DAC range (SPEC section 2), used when the bag holds no plant parameters.
+DEFAULT_DAC_LIMITS = (-10.0, 10.0)
+_SAT_TOL_V = 1e-6
+_PLANT_COUNTERS = ('rejected_commands', 'late_ticks', 'missed_commands', 'stale_commands',
+                   'overruns')
+
+
+def _empty() -> NDArray[np.float64]:
+    return np.zeros(0)
+
+
+@dataclass
+class RunData:
+    """Arrays of one run, one row per message; times in s from the stamps, log times in ns.
+
+    Attributes:
+        path: The bag.
+        report: Integrity report of reading it.
+        joint_names: Joint names of ``joint_states``.
+        state_stamp: Header stamps of the states (ns), shape (N,).
+        state_log: Receive times of the states (ns), shape (N,).
+        position, velocity, effort: shape (N, J).
+        command_stamp, command_log: shape (M,) (ns).
+        command: Sent voltage (V), shape (M,).
+        analysis_stamp: shape (K,) (ns).
+        signal_names: Names of the analysis values.
+        signals: shape (K, S).
+        diagnostics: ``(log_time_ns, status name, {key: value})`` per status.
+        custom_data: The bag's custom_data (embedded parameter files, recorder report).
+    """
+
+    path: Path
+    report: BagReport
+    joint_names: list[str] = field(default_factory=list)
+    state_stamp: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    state_log: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    position: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    velocity: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    effort: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    command_stamp: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    command_log: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    command: NDArray[np.float64] = field(default_factory=_empty)
+    analysis_stamp: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    signal_names: list[str] = field(default_factory=list)
+    signals: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    diagnostics: list[tuple[int, str, dict[str, str]]] = field(default_factory=list)
+    custom_data: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        """Bag directory name."""
+        return self.path.name
+
+    def signal(self, name: str) -> NDArray[np.float64]:
+        """One analysis signal by name (empty when absent)."""
+        if name not in self.signal_names:
+            return _empty()
+        return self.signals[:, self.signal_names.index(name)]
+
+    def plant_parameters(self) -> dict[str, Any]:
+        """The plant's ros__parameters from the first embedded parameter file that has them."""
+        for key, text in sorted(self.custom_data.items()):
+            if not key.startswith('dz_servo.params.'):
+                continue
+            try:
+                doc = yaml.safe_load(text) or {}
+            except yaml.YAMLError:
+                continue
+            params = (doc.get('plant') or {}).get('ros__parameters')
+            if isinstance(params, dict):
+                return params
+        return {}
+
+
+def _vectors(rows: list[Any], width: int) -> NDArray[np.float64]:
+    out = np.full((len(rows), width), np.nan)
+    for i, row in enumerate(rows):
+        n = min(len(row), width)
+        out[i, :n] = row[:n]
+    return out
+
+
+def load_run(path: str | Path, *, state_topic: str = '/joint_states',
+             command_topic: str = '/drive/command',
+             analysis_topic: str = '/controller/analysis',
+             diagnostics_topic: str = '/diagnostics') -> RunData:
+    """Read a bag (intact or recovered) into :class:`RunData`.
+
+    Raises:
+        BagError: The bag cannot be opened.
+    """
+    reader = BagReader(path)
+    topics = [state_topic, command_topic, analysis_topic, diagnostics_topic]
+    st: list[int] = []
+    sl: list[int] = []
+    pos: list[Any] = []
+    vel: list[Any] = []
+    eff: list[Any] = []
+    cs: list[int] = []
+    cl: list[int] = []
+    cv: list[float] = []
+    ast: list[int] = []
+    avals: list[Any] = []
+    run = RunData(Path(path), reader.report)
+    for m in reader.messages(topics):
+        msg = m.decode()
+        if m.topic == diagnostics_topic:
+            for status in msg.status:
+                run.diagnostics.append((m.log_time, status.name,
+                                        {kv.key: kv.value for kv in status.values}))
+            continue
+        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        if m.topic == state_topic:
+            if not run.joint_names:
+                run.joint_names = list(msg.name)
+            st.append(stamp)
+            sl.append(m.log_time)
+            pos.append(msg.position)
+            vel.append(msg.velocity)
+            eff.append(msg.effort)
+        elif m.topic == command_topic:
+            cs.append(stamp)
+            cl.append(m.log_time)
+            cv.append(float(msg.effort[0]) if len(msg.effort) else math.nan)
+        elif m.topic == analysis_topic:
+            if not run.signal_names:
+                run.signal_names = list(msg.name)
+            ast.append(stamp)
+            avals.append(msg.position)
+    nj = len(run.joint_names)
+    run.state_stamp, run.state_log = np.asarray(st, np.int64), np.asarray(sl, np.int64)
+    run.position, run.velocity, run.effort = (_vectors(pos, nj), _vectors(vel, nj),
+                                              _vectors(eff, nj))
+    run.command_stamp, run.command_log = np.asarray(cs, np.int64), np.asarray(cl, np.int64)
+    run.command = np.asarray(cv, float)
+    run.analysis_stamp = np.asarray(ast, np.int64)
+    run.signals = _vectors(avals, len(run.signal_names))
+    run.custom_data = dict(reader.report.custom_data)
+    return run
+
+
+@dataclass
+class RunMetrics:
+    """Figures of one run (see the module docstring); NaN where the bag lacks the signal.
+
+    Attributes are in SI units unless the name says otherwise (``_us`` microseconds).
+    """
+
+    bag: str
+    complete: bool
+    problems: list[str]
+    duration_s: float
+    period_s: float
+    states: int
+    commands: int
+    analysis: int
+    missing_states: int
+    commands_per_state: float
+    tracking_rmse: float
+    max_error: float
+    final_error: float
+    control_rmse: float
+    tv_command: float
+    chattering: float
+    saturation_time_s: float
+    state_rate_hz: float
+    jitter_std_us: float
+    jitter_p99_us: float
+    latency_p50_us: float
+    latency_p99_us: float
+    latency_max_us: float
+    rejected_commands: float
+    late_ticks: float
+    missed_commands: float
+    stale_commands: float
+    overruns: float
+    final_estimates: dict[str, float] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict for JSON (NaN becomes None)."""
+        def clean(v: Any) -> Any:
+            if isinstance(v, float) and not math.isfinite(v):
+                return None
+            if isinstance(v, dict):
+                return {k: clean(x) for k, x in v.items()}
+            return v
+        return {k: clean(v) for k, v in asdict(self).items()}
+
+
+def _period_ns(stamps: NDArray[np.int64]) -> int:
+    d = np.diff(stamps)
+    d = d[d > 0]
+    return int(np.median(d)) if d.size else 0
+
+
+def _zoh_rmse(stamps: NDArray[np.int64], e: NDArray[np.float64], period_ns: int) -> float:
+    """Eq. 27 with each sample held until the next one (the last for one period)."""
+    ok = np.isfinite(e)
+    stamps, e = stamps[ok], e[ok]
+    if e.size == 0 or period_ns <= 0:
+        return metrics.rmse(e)
+    hold = np.append(np.diff(stamps), period_ns).astype(float)
+    hold = np.where(hold > 0, hold, 0.0)
+    total = float(hold.sum())
+    if total <= 0:
+        return metrics.rmse(e)
+    return float(np.sqrt(np.sum(e * e * hold) / total))
+
+
+def _percentile(x: NDArray[np.float64], q: float) -> float:
+    return float(np.percentile(x, q)) if x.size else math.nan
+
+
+def _dac_limits(run: RunData) -> tuple[float, float]:
+    params = run.plant_parameters()
+    sensors = params.get('sensors') if isinstance(params.get('sensors'), dict) else {}
+    lo = params.get('sensors.dac_min_v', sensors.get('dac_min_v', DEFAULT_DAC_LIMITS[0]))
+    hi = params.get('sensors.dac_max_v', sensors.get('dac_max_v', DEFAULT_DAC_LIMITS[1]))
+    return float(lo), float(hi)
+
+
+def compute_metrics(run: RunData, *,
+                    dac_limits: tuple[float, float] | None = None) -> RunMetrics:
+    """The run's metrics (see the module docstring).
+
+    Args:
+        run: From :func:`load_run`.
+        dac_limits: (min, max) V for the saturation time; from the bag's plant parameters
+            when None.
+    """
+    period_ns = _period_ns(run.state_stamp) or _period_ns(run.analysis_stamp) \
+        or _period_ns(run.command_stamp)
+    dt = period_ns * 1e-9
+    span = (run.state_stamp[-1] - run.state_stamp[0]) if run.state_stamp.size > 1 else 0
+    expected = int(round(span / period_ns)) + 1 if period_ns else run.state_stamp.size
+    missing = expected - np.unique(run.state_stamp).size if run.state_stamp.size else 0
+
+    error = run.signal('error')
+    u = run.signal('effort_desired')
+    finite_e = error[np.isfinite(error)]
+    tracking = _zoh_rmse(run.analysis_stamp, error, period_ns) if error.size else math.nan
+    control = _zoh_rmse(run.analysis_stamp, u, period_ns) if u.size else math.nan
+
+    # The command series in stamp order; a stamp answered twice counts once (the last).
+    order = np.argsort(run.command_stamp, kind='stable')
+    cstamp, volts = run.command_stamp[order], run.command[order]
+    keep = np.append(cstamp[1:] != cstamp[:-1], True) if cstamp.size else np.zeros(0, bool)
+    cstamp, volts = cstamp[keep], volts[keep]
+    lo, hi = dac_limits if dac_limits is not None else _dac_limits(run)
+    saturated = (volts >= hi - _SAT_TOL_V) | (volts <= lo + _SAT_TOL_V)
+
+    rate = jit_std = jit_p99 = math.nan
+    if run.state_log.size > 2 and period_ns:
+        d = np.diff(run.state_log).astype(float)
+        rate = (run.state_log.size - 1) / ((run.state_log[-1] - run.state_log[0]) * 1e-9)
+        dev = np.abs(d - period_ns) * 1e-3
+        jit_std, jit_p99 = float(np.std(d) * 1e-3), _percentile(dev, 99)
+    lat = np.zeros(0)
+    if run.state_stamp.size and cstamp.size:
+        # Receive time of the first state with each stamp (a reset repeats stamps: the
+        # latency then pairs with the first occurrence, a conservative upper bound).
+        s_order = np.argsort(run.state_stamp, kind='stable')
+        s_stamp, s_log = run.state_stamp[s_order], run.state_log[s_order]
+        first = np.append(True, s_stamp[1:] != s_stamp[:-1])
+        s_stamp, s_log = s_stamp[first], s_log[first]
+        idx = np.searchsorted(s_stamp, run.command_stamp)
+        idx_c = np.clip(idx, 0, s_stamp.size - 1)
+        hit = s_stamp[idx_c] == run.command_stamp
+        lat = (run.command_log[hit] - s_log[idx_c[hit]]) * 1e-3
+
+    counters = {k: math.nan for k in _PLANT_COUNTERS}
+    for _, name, values in reversed(run.diagnostics):
+        if 'rejected_commands' in values:
+            for k in _PLANT_COUNTERS:
+                try:
+                    counters[k] = float(values.get(k, 'nan'))
+                except ValueError:
+                    counters[k] = math.nan
+            break
+    estimates = {n: float(run.signals[-1, i]) for i, n in enumerate(run.signal_names)
+                 if run.signals.shape[0] and (n.startswith(('theta_hat', 'lambda_hat')))}
+
+    return RunMetrics(
+        bag=run.name, complete=run.report.complete, problems=run.report.problems,
+        duration_s=(span + period_ns) * 1e-9 if run.state_stamp.size else 0.0,
+        period_s=dt, states=int(run.state_stamp.size), commands=int(run.command_stamp.size),
+        analysis=int(run.analysis_stamp.size), missing_states=int(missing),
+        commands_per_state=(run.command_stamp.size / run.state_stamp.size
+                            if run.state_stamp.size else math.nan),
+        tracking_rmse=tracking, max_error=metrics.max_abs(finite_e),
+        final_error=float(abs(finite_e[-1])) if finite_e.size else math.nan,
+        control_rmse=control,
+        tv_command=metrics.total_variation(volts) if volts.size else math.nan,
+        chattering=metrics.chattering_index(volts, dt) if volts.size and dt else math.nan,
+        saturation_time_s=float(np.count_nonzero(saturated)) * dt,
+        state_rate_hz=float(rate), jitter_std_us=jit_std, jitter_p99_us=jit_p99,
+        latency_p50_us=_percentile(lat, 50), latency_p99_us=_percentile(lat, 99),
+        latency_max_us=float(lat.max()) if lat.size else math.nan,
+        final_estimates=estimates, **counters)
+
+
+def aligned_columns(run: RunData) -> tuple[list[str], NDArray[np.float64]]:
+    """Time-aligned table on the state stamps: states, command and analysis values per row.
+
+    A command or analysis row joins the state with the same stamp (NaN where there is none).
+
+    Returns:
+        Column names (with units) and an array of shape (N, columns).
+    """
+    t0 = run.state_stamp[0] if run.state_stamp.size else 0
+    cols: list[str] = ['t_s', 'state_log_ns']
+    data: list[NDArray[np.float64]] = [(run.state_stamp - t0) * 1e-9,
+                                       run.state_log.astype(float)]
+    for j, name in enumerate(run.joint_names):
+        for label, arr in (('position', run.position), ('velocity', run.velocity),
+                           ('effort', run.effort)):
+            cols.append(f'{label}_{name or j}')
+            data.append(arr[:, j])
+
+    def join(stamps: NDArray[np.int64], values: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.full(run.state_stamp.size, np.nan)
+        if stamps.size and run.state_stamp.size:
+            order = np.argsort(stamps, kind='stable')
+            s, v = stamps[order], values[order]
+            idx = np.clip(np.searchsorted(s, run.state_stamp), 0, s.size - 1)
+            hit = s[idx] == run.state_stamp
+            out[hit] = v[idx[hit]]
+        return out
+
+    cols.append('command_V')
+    data.append(join(run.command_stamp, run.command))
+    cols.append('command_latency_us')
+    data.append((join(run.command_stamp, run.command_log.astype(float))
+                 - run.state_log) * 1e-3)
+    for i, name in enumerate(run.signal_names):
+        cols.append(name)
+        data.append(join(run.analysis_stamp, run.signals[:, i]))
+    return cols, np.column_stack(data) if data[0].size else np.zeros((0, len(cols)))
