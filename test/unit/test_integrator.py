@@ -41,7 +41,7 @@ def test_hermite_read_is_exact_for_cubic_trajectories(c, s: float) -> None:
 @pytest.mark.parametrize('k', [0, 1, 5, 11])
 def test_read_at_grid_points_returns_the_stored_sample(k: int) -> None:
     tau, h = 0.2, 0.01
-    # A non-polynomial trajectory with inconsistent derivatives: only the stored value may come back.
+    # A non-smooth trajectory with inconsistent slopes: only the stored value may come back.
     values = [np.array([np.sin(10 * i), np.exp(i / 5)]) for i in range(12)]
     buf = DelayBuffer(tau, h, values[0])  # sample 0 is the initial state, as in the simulator
     for v in values:
