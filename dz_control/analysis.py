@@ -349,31 +349,40 @@ def aligned_columns(run: RunData) -> tuple[list[str], NDArray[np.float64]]:
         Column names (with units) and an array of shape (N, columns).
     """
     t0 = run.state_stamp[0] if run.state_stamp.size else 0
-    cols: list[str] = ['t_s', 'state_log_ns']
+    log0 = run.state_log[0] if run.state_log.size else 0
+    # Log times are ~1.7e18 ns: differences are taken in int64 before any float conversion.
+    cols: list[str] = ['t_s', 'receive_s']
     data: list[NDArray[np.float64]] = [(run.state_stamp - t0) * 1e-9,
-                                       run.state_log.astype(float)]
+                                       (run.state_log - log0) * 1e-9]
     for j, name in enumerate(run.joint_names):
         for label, arr in (('position', run.position), ('velocity', run.velocity),
                            ('effort', run.effort)):
             cols.append(f'{label}_{name or j}')
             data.append(arr[:, j])
 
-    def join(stamps: NDArray[np.int64], values: NDArray[np.float64]) -> NDArray[np.float64]:
+    def match(stamps: NDArray[np.int64]) -> tuple[NDArray[np.bool_], NDArray[np.intp]]:
+        """Rows of the states that have a message with their stamp, and its index."""
+        if not (stamps.size and run.state_stamp.size):
+            return np.zeros(run.state_stamp.size, bool), np.zeros(run.state_stamp.size, np.intp)
+        order = np.argsort(stamps, kind='stable')
+        idx = np.clip(np.searchsorted(stamps[order], run.state_stamp), 0, stamps.size - 1)
+        return stamps[order][idx] == run.state_stamp, order[idx]
+
+    def join(hit: NDArray[np.bool_], where: NDArray[np.intp],
+             values: NDArray[Any]) -> NDArray[np.float64]:
         out = np.full(run.state_stamp.size, np.nan)
-        if stamps.size and run.state_stamp.size:
-            order = np.argsort(stamps, kind='stable')
-            s, v = stamps[order], values[order]
-            idx = np.clip(np.searchsorted(s, run.state_stamp), 0, s.size - 1)
-            hit = s[idx] == run.state_stamp
-            out[hit] = v[idx[hit]]
+        out[hit] = values[where[hit]]
         return out
 
+    c_hit, c_idx = match(run.command_stamp)
     cols.append('command_V')
-    data.append(join(run.command_stamp, run.command))
+    data.append(join(c_hit, c_idx, run.command))
     cols.append('command_latency_us')
-    data.append((join(run.command_stamp, run.command_log.astype(float))
-                 - run.state_log) * 1e-3)
+    latency = np.full(run.state_stamp.size, np.nan)
+    latency[c_hit] = (run.command_log[c_idx[c_hit]] - run.state_log[c_hit]) * 1e-3
+    data.append(latency)
+    a_hit, a_idx = match(run.analysis_stamp)
     for i, name in enumerate(run.signal_names):
         cols.append(name)
-        data.append(join(run.analysis_stamp, run.signals[:, i]))
+        data.append(join(a_hit, a_idx, run.signals[:, i]))
     return cols, np.column_stack(data) if data[0].size else np.zeros((0, len(cols)))

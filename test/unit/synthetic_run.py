@@ -41,7 +41,7 @@ def write_run(path: Path, *, duration_s: float = 1.0, skip: tuple[int, ...] = ()
     """Write ``joint_states``, ``drive/command``, ``controller/analysis`` and ``diagnostics``.
 
     Samples whose index is in ``skip`` are left out of all three periodic topics. The voltage is a
-    sine plus a +-0.01 V alternation on [0.25, 0.5) s (chattering) and clips at ``dac_max``.
+    sine plus a +-0.1 V alternation on [0.25, 0.5) s (chattering) and clips at ``dac_max``.
     """
     store = typestore()
     JS = store.types['sensor_msgs/msg/JointState']
@@ -59,7 +59,7 @@ def write_run(path: Path, *, duration_s: float = 1.0, skip: tuple[int, ...] = ()
     u = 5.0 * np.cos(2 * np.pi * t)
     voltage = 12.0 * np.sin(2 * np.pi * 1.5 * t)
     chatter = (t >= 0.25) & (t < 0.5)
-    voltage[chatter] += 0.01 * (-1.0) ** np.arange(np.count_nonzero(chatter))
+    voltage[chatter] += 0.1 * (-1.0) ** np.arange(np.count_nonzero(chatter))
     voltage = np.clip(voltage, -dac_max, dac_max)
     custom = {'dz_servo.params.pmsm.yaml': params_yaml} if params_yaml else {}
     qos = [default_qos()]
