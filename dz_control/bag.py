@@ -449,6 +449,8 @@ class BagReport:
         expected_counts: Per-topic counts from ``metadata.yaml`` (empty when missing).
         counts: Per-topic messages actually read.
         files: Per-file reports.
+        read_topics: The topic filter of the last read (None = all); counts are checked
+            against the metadata for these only.
     """
 
     path: Path
@@ -459,13 +461,18 @@ class BagReport:
     expected_counts: dict[str, int] = field(default_factory=dict)
     counts: dict[str, int] = field(default_factory=dict)
     files: list[FileReport] = field(default_factory=list)
+    read_topics: set[str] | None = None
+
+    def _expected(self) -> dict[str, int]:
+        return {k: v for k, v in self.expected_counts.items()
+                if self.read_topics is None or k in self.read_topics}
 
     @property
     def complete(self) -> bool:
         """True when the bag was closed cleanly and every message listed was read."""
         if not self.has_metadata or not all(f.complete and not f.bad_chunks for f in self.files):
             return False
-        return all(self.counts.get(k, 0) == v for k, v in self.expected_counts.items())
+        return all(self.counts.get(k, 0) == v for k, v in self._expected().items())
 
     @property
     def problems(self) -> list[str]:
@@ -478,12 +485,13 @@ class BagReport:
                 out.append(f'{f.path.name}: no summary/footer, recovered {f.messages} messages '
                            f'up to the last complete chunk (log time {f.last_log_time} ns); '
                            f'{f.truncated_bytes} trailing bytes lost')
-            elif f.summary_messages is not None and f.summary_messages != f.messages:
+            elif (self.read_topics is None and f.summary_messages is not None
+                  and f.summary_messages != f.messages):
                 out.append(f'{f.path.name}: summary lists {f.summary_messages} messages, '
                            f'read {f.messages}')
             if f.bad_chunks:
                 out.append(f'{f.path.name}: {f.bad_chunks} corrupt chunk(s) skipped')
-        for topic, expected in self.expected_counts.items():
+        for topic, expected in self._expected().items():
             got = self.counts.get(topic, 0)
             if got != expected:
                 out.append(f'{topic}: metadata lists {expected} messages, read {got}')
@@ -596,6 +604,7 @@ class BagReader:
         self.report.files = []
         self.report.counts = {}
         wanted = set(topics) if topics is not None else None
+        self.report.read_topics = wanted
         for path in self._files:
             rep = FileReport(path)
             self.report.files.append(rep)

@@ -366,10 +366,13 @@ class Recorder(Node):
         return {t: s.get_publisher_count() for t, s in self._subs.items()}
 
     def all_matched(self, topics: Sequence[str] | None = None) -> bool:
-        """True when every topic of ``topics`` (default: the periodic ones) has a publisher."""
+        """True when every topic of ``topics`` has a publisher.
+
+        Default: the periodic topics that are recorded (the ones a lockstep run must not miss).
+        """
         counts = self.matched()
         wanted = ([self.resolve_topic_name(t) for t in topics] if topics is not None
-                  else sorted(self._periodic))
+                  else sorted(self._periodic & set(self._subs)))
         return all(counts.get(t, 0) > 0 for t in wanted)
 
     @property
