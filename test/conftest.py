@@ -1,20 +1,44 @@
-"""Test-session isolation: a unique ROS_DOMAIN_ID and localhost-only discovery.
+"""Test-session isolation: a ROS_DOMAIN_ID no other session on this host holds, localhost only.
 
 Set before rclpy is imported anywhere, so every node of the session (and every subprocess
-started from it, which inherits the environment) stays on this session's private domain.
+started from it, which inherits the environment) stays on this session's private domain. The
+id is claimed with an exclusive lock on ``/tmp/dz_servo-domain-<id>.lock`` held for the whole
+session, so two test runs on one host never share a domain (a pid-derived id alone collides).
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import sys
+import tempfile
 from pathlib import Path
-
-# Domain ids 0..101 and 215..232 are the usable ranges; pick one from the pid so that parallel
-# sessions on one host do not meet.
-os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+from typing import IO
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+
+_DOMAIN_LOCK: IO[str] | None = None
+
+
+def _claim_domain_id() -> int:
+    """Lock and return a free domain id in 1..100 (the usable range below 101)."""
+    global _DOMAIN_LOCK
+    start = os.getpid() % 100
+    for i in range(100):
+        domain = 1 + (start + i) % 100
+        f = open(Path(tempfile.gettempdir()) / f'dz_servo-domain-{domain}.lock', 'w')
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _DOMAIN_LOCK = f  # held until the process exits
+        return domain
+    raise RuntimeError('no free ROS_DOMAIN_ID in 1..100 on this host')
+
+
+if 'DZ_SERVO_TEST_DOMAIN' not in os.environ:
+    os.environ['DZ_SERVO_TEST_DOMAIN'] = os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
