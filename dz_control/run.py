@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from dz_control.errors import RunError
+from dz_control.loop import DirectSpinner, hot_subscriptions
 from dz_control.metrics import summarize
 from dz_control.scenario import load_scenario, scenario_path
 from dz_plant.errors import ParameterError
@@ -166,28 +167,31 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
         for node in nodes:
             executor.add_node(node)
 
+        spinner = DirectSpinner(executor, hot_subscriptions(
+            nodes, ('joint_states', 'drive/command', 'controller/analysis')))
         t_start = time.monotonic()
-        last_progress = (t_start, -1)
-        while not plant.finished.done():
-            executor.spin_once(timeout_sec=0.05)
+        progress = {'t': t_start, 'step': -1}
+
+        def check() -> None:
             now = time.monotonic()
             step = plant.sim.step_index
-            if step != last_progress[1]:
-                last_progress = (now, step)
+            if step != progress['step']:
+                progress.update(t=now, step=step)
             elif step <= 0 and now - t_start > startup_timeout_s:
                 raise RunError(f'the loop did not start within {startup_timeout_s} s: the '
                                'controller never answered the first state (discovery failed?)')
-            elif step > 0 and now - last_progress[0] > stall_timeout_s:
+            elif step > 0 and now - progress['t'] > stall_timeout_s:
                 raise RunError(f'the loop stalled at step {step} (t = {plant.sim.t:.4f} s): no '
                                f'progress for {stall_timeout_s} s')
+
+        spinner.spin_until(plant.finished.done, check)
         wall = time.monotonic() - t_start
         if plant.error:
             raise RunError(f'plant: {plant.error}')
         steps = plant.sim.step_index
         # Drain the analysis messages still in flight for the last samples.
         drain_until = time.monotonic() + 2.0
-        while len(stamps) < steps and time.monotonic() < drain_until:
-            executor.spin_once(timeout_sec=0.01)
+        spinner.spin_until(lambda: len(stamps) >= steps or time.monotonic() > drain_until)
         counters = plant.counters()
     finally:
         for node in nodes:

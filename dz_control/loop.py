@@ -1,0 +1,83 @@
+"""A direct-take spinner for in-process closed loops.
+
+rclpy's executors rebuild a wait set for every callback they dispatch; in a 2 kHz ping-pong that
+costs more than the physics and the control law together (profiled: about 60% of a lockstep
+run with ``SingleThreadedExecutor``). :class:`DirectSpinner` instead polls the hot
+subscriptions with ``take_message`` (the same call the executor makes after its wait) and runs
+their callbacks in this thread; everything else (services, timers, parameter events) is served
+by a regular executor every ``housekeeping_s``. Messages still go through the middleware, so
+what a bag or another process sees is unchanged.
+
+When nothing arrives for a while it backs off with short sleeps, so an idle or stalled loop
+does not burn a core.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from rclpy.executors import Executor
+from rclpy.subscription import Subscription
+
+__all__ = ['DirectSpinner', 'hot_subscriptions']
+
+
+def hot_subscriptions(nodes: Iterable[Any], topics: Iterable[str]) -> list[Subscription]:
+    """The subscriptions of ``nodes`` whose resolved topic name ends with one of ``topics``."""
+    wanted = tuple('/' + t.lstrip('/') for t in topics)
+    return [s for n in nodes for s in n.subscriptions if s.topic_name.endswith(wanted)]
+
+
+class DirectSpinner:
+    """Poll subscriptions directly; serve the rest of the nodes through ``executor``.
+
+    Args:
+        executor: An executor holding all the nodes (for services, timers, parameters).
+        subscriptions: The hot subscriptions to poll.
+        housekeeping_s: How often the executor gets a non-blocking turn (s).
+        idle_sleep_s: Sleep when a polling round found nothing for longer than ``idle_after_s``.
+        idle_after_s: Busy-poll this long before sleeping (s).
+    """
+
+    def __init__(self, executor: Executor, subscriptions: list[Subscription],
+                 housekeeping_s: float = 0.01, idle_sleep_s: float = 50e-6,
+                 idle_after_s: float = 2e-3) -> None:
+        self.executor = executor
+        self.subscriptions = subscriptions
+        self.housekeeping_ns = int(housekeeping_s * 1e9)
+        self.idle_sleep_s = idle_sleep_s
+        self.idle_after_ns = int(idle_after_s * 1e9)
+        self.taken = 0
+
+    def _poll_once(self) -> int:
+        n = 0
+        for sub in self.subscriptions:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is not None:
+                sub.callback(taken[0])
+                n += 1
+        return n
+
+    def spin_until(self, done: Callable[[], bool], check: Callable[[], None] | None = None,
+                   check_every_s: float = 0.05) -> None:
+        """Poll until ``done()``; call ``check()`` (which may raise) every ``check_every_s``."""
+        now = time.monotonic_ns()
+        next_house = now + self.housekeeping_ns
+        next_check = now + int(check_every_s * 1e9)
+        last_activity = now
+        while not done():
+            n = self._poll_once()
+            now = time.monotonic_ns()
+            if n:
+                self.taken += n
+                last_activity = now
+            elif now - last_activity > self.idle_after_ns:
+                time.sleep(self.idle_sleep_s)
+            if now >= next_house:
+                self.executor.spin_once(timeout_sec=0.0)
+                next_house = time.monotonic_ns() + self.housekeeping_ns
+            if check is not None and now >= next_check:
+                check()
+                next_check = now + int(check_every_s * 1e9)
