@@ -595,17 +595,19 @@ def _level_medians(v: NDArray[np.float64],
 def _check_monotonic(v: NDArray[np.float64], y: NDArray[np.float64], span: float) -> float:
     """Raise unless the torque rises with the voltage; return the level noise scale (N m).
 
-    Works on the per-level medians (robust to one bad repeat of a level) smoothed by a 3-point
-    running median (robust to one bad level), so isolated outliers, which the fit trims, do not
-    count as non-monotonic. The tolerance is 5 sqrt(2) times the noise of a level, estimated
+    Works on the per-level medians (robust to one bad repeat of a level) smoothed by a 5-point
+    running median (robust to two adjacent bad levels), so isolated outliers, which the fit
+    trims, do not count as non-monotonic. The tolerance is 5 sqrt(2) times the noise of a level, estimated
     from the MAD of second differences (zero on the linear branches and in the band).
     """
     levels, med = _level_medians(v, y)
-    if len(levels) >= 3:
-        smooth = med.copy()
-        smooth[1:-1] = np.median(np.stack((med[:-2], med[1:-1], med[2:])), axis=0)
-    else:
-        smooth = med
+    # 5-point running median (3 at the ends): two adjacent bad levels, e.g. the first steps of
+    # a realtime sweep answered late, are outliers for the fit to trim, not non-monotonic.
+    smooth = med.copy()
+    for half in (1, 2):
+        if len(levels) >= 2 * half + 1:
+            window = np.stack([med[i:len(med) - 2 * half + i] for i in range(2 * half + 1)])
+            smooth[half:len(med) - half] = np.median(window, axis=0)
     sigma = _mad_scale(np.diff(med, 2)) / math.sqrt(6.0) if len(levels) >= 5 else 0.0
     tol = 5.0 * math.sqrt(2.0) * sigma + 1e-9 * span
     drops = np.diff(smooth)

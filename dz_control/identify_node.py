@@ -25,6 +25,7 @@ executor; timeouts run on the steady clock, so they hold whatever ``use_sim_time
 from __future__ import annotations
 
 import argparse
+import bisect
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -102,7 +103,10 @@ class IdentifyNode(Node):
         self._joint = self.config.joint
         self._effort_index: int | None = None
         self._t0_ns: int | None = None
-        self._last_answered_ns: int | None = None
+        self._last_state_ns: int | None = None
+        self._starts = [float(x) for x in self.schedule.starts]
+        self._levels = [float(x) for x in self.schedule.levels]
+        self._duration = self.schedule.duration_s
         self._pending: JointState | None = None
         self._cmd_t: list[int] = []
         self._cmd_v: list[float] = []
@@ -114,7 +118,8 @@ class IdentifyNode(Node):
         self._last_state_wall = time.monotonic()
 
         self._pub = self.create_publisher(JointState, 'drive/command', STATE_QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        self._sub = self.create_subscription(JointState, 'joint_states', self._on_state,
+                                             STATE_QOS)
         self._lock_client = self.create_client(SetBool, self.config.lock_service)
         self._timer = self.create_timer(0.02, self._tick, clock=steady)
         self.get_logger().info(
@@ -170,7 +175,8 @@ class IdentifyNode(Node):
         if self._pending is not None:
             # Lockstep: the plant has been waiting on this state since before the lock.
             msg, self._pending = self._pending, None
-            self._answer(msg)
+            if self._observe(msg):
+                self._answer(msg)
 
     def _on_unlocked(self, future: Future) -> None:
         if self._phase != 'unlocking':
@@ -185,53 +191,93 @@ class IdentifyNode(Node):
 
     # -- the sweep ----------------------------------------------------------------------------
     def _on_state(self, msg: JointState) -> None:
+        # Take whatever else is queued too: one executor dispatch per state costs more than a
+        # 2 kHz period in rclpy, so a realtime plant would otherwise build a backlog (measured:
+        # ~50 ms, with states dropped) and every step would start that late. In lockstep at
+        # most one state is ever outstanding, so the batch is that one state.
+        batch = [msg]
+        batch.extend(self._drain())
         self._last_state_wall = time.monotonic()
         if self._phase == 'locking' or self._phase == 'wait_service':
-            self._pending = msg   # answered once the rotor is locked
+            self._pending = batch[-1]   # answered once the rotor is locked
             return
-        if self._phase in ('sweeping', 'unlocking'):
-            self._answer(msg)
-
-    def _answer(self, msg: JointState) -> None:
-        ns = stamp_to_ns(msg.header.stamp)
-        if self._last_answered_ns is not None:
-            if ns == self._last_answered_ns:
-                return            # every state is answered exactly once
-            if ns < self._last_answered_ns:
-                self._fail(f'the plant clock went back from {self._last_answered_ns * 1e-9:.4f} '
-                           f's to {ns * 1e-9:.4f} s (reset during the sweep); run it again')
+        if self._phase not in ('sweeping', 'unlocking'):
+            return
+        for older in batch[:-1]:
+            # Realtime: the plant holds only the newest command, so older states are measured,
+            # not answered.
+            if not self._observe(older):
                 return
+        if self._observe(batch[-1]):
+            self._answer(batch[-1])
+
+    def _drain(self) -> list[JointState]:
+        taken: list[JointState] = []
+        handle = self._sub.handle
+        while True:
+            try:
+                with handle:
+                    item = handle.take_message(JointState, False)
+            except Exception:  # noqa: BLE001 - subscription destroyed at shutdown
+                return taken
+            if item is None:
+                return taken
+            taken.append(item[0])
+
+    def _observe(self, msg: JointState) -> bool:
+        """Record the torque of a state; ``False`` (and the node failed) on a fatal state."""
+        ns = stamp_to_ns(msg.header.stamp)
+        if self._last_state_ns is not None:
+            if ns == self._last_state_ns:
+                return False          # a repeated state is neither recorded nor answered
+            if ns < self._last_state_ns:
+                self._fail(f'the plant clock went back from {self._last_state_ns * 1e-9:.4f} '
+                           f's to {ns * 1e-9:.4f} s (reset during the sweep); run it again')
+                return False
         if self._effort_index is None:
             names = list(msg.name)
             if not self._joint:
                 if len(names) != 1:
                     self._fail(f'the plant has joints {names}: set the joint parameter to the '
                                'actuated one')
-                    return
+                    return False
                 self._joint = names[0]
             if self._joint not in names:
                 self._fail(f'joint {self._joint!r} not in the plant\'s joints {names}; fix the '
                            'joint parameter')
-                return
+                return False
             self._effort_index = names.index(self._joint)
             self._cmd.name = [self._joint]
-        if self._t0_ns is None:
-            self._t0_ns = ns
-        t = (ns - self._t0_ns) * 1e-9
-        voltage = float(self.schedule.voltage_at(t))
-        self._cmd.header.stamp = msg.header.stamp
-        self._cmd.effort = [voltage]
-        self._pub.publish(self._cmd)
-        self._last_answered_ns = ns
-        self._cmd_t.append(ns)
-        self._cmd_v.append(voltage)
+        self._last_state_ns = ns
         if len(msg.effort) > self._effort_index:
             self._state_t.append(ns)
             self._torque.append(float(msg.effort[self._effort_index]))
+        return True
+
+    def _answer(self, msg: JointState) -> None:
+        """Command the staircase voltage at this state's time; each state answered once."""
+        ns = stamp_to_ns(msg.header.stamp)
+        if self._t0_ns is None:
+            self._t0_ns = ns
+        t = (ns - self._t0_ns) * 1e-9
+        voltage = self._voltage_at(t)
+        self._cmd.header.stamp = msg.header.stamp
+        self._cmd.effort = [voltage]
+        self._pub.publish(self._cmd)
+        self._cmd_t.append(ns)
+        self._cmd_v.append(voltage)
         if self._phase == 'sweeping' and t >= self.schedule.duration_s - 1e-9:
             # The trailing 0 V is done; keep answering 0 V until the plant confirms the release.
             self._phase = 'unlocking'
             self._call_lock(False)
+
+    def _voltage_at(self, t: float) -> float:
+        # Scalar fast path of SweepSchedule.voltage_at (same 1 ns boundary tolerance): this runs
+        # at 2 kHz.
+        if t < -1e-9 or t >= self._duration - 1e-9:
+            return 0.0
+        i = bisect.bisect_right(self._starts, t + 1e-9) - 1
+        return self._levels[max(i, 0)]
 
     def _finish_sweep(self) -> None:
         self._phase = 'fitting'

@@ -434,3 +434,29 @@ def test_bag_errors(tmp_path: Path):
         read_sweep_bag(tmp_path / 'b', state_topic='effort_topic')
     with pytest.raises(IdentificationError, match="joint 'wrist'"):
         read_sweep_bag(tmp_path / 'b', joint='wrist')
+
+
+# --------------------------------------------------------------------------------------------
+# Node parameters (identify: section of the scenario files)
+# --------------------------------------------------------------------------------------------
+def test_pmsm_identify_section_mirrors_the_schema():
+    from dz_control.identification import identify_config, identify_defaults
+    section = load_scenario('pmsm')['identify']
+    specs = identify_defaults()
+    assert set(section) == set(specs)
+    assert {k: v for k, v in section.items() if v != specs[k].default} == {}
+    cfg = identify_config(section)
+    # The documented figures of the default sweep (config/pmsm.yaml comments).
+    assert len(np.unique(cfg.schedule.levels)) == 61 and len(cfg.schedule.levels) == 243
+    np.testing.assert_allclose(cfg.schedule.duration_s, 17.18, atol=1e-9)
+
+
+@pytest.mark.parametrize('values, name', [
+    ({'sweep.v_min': 0.2}, 'sweep.v_min'), ({'sweep.hold_s': 0.0}, 'sweep.hold_s'),
+    ({'sweep.repeats': 'two'}, 'sweep.repeats'), ({'confidence': 1.5}, 'confidence'),
+    ({'controller_node': ''}, 'controller_node'), ({'sweep.vmax': 1.0}, 'sweep.vmax'),
+])
+def test_identify_config_rejects(values, name):
+    from dz_control.identification import identify_config
+    with pytest.raises(ParameterError, match=name.replace('.', r'\.')):
+        identify_config(values)
