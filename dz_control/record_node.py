@@ -210,7 +210,7 @@ class Recorder(Node):
         defaults: dict[str, Any] = {
             'topics': list(DEFAULT_TOPICS), 'output_dir': 'bags', 'bag_name': '',
             'param_files': [''], 'periodic_topics': list(_PERIODIC), 'rate_hz': 2000.0,
-            'queue_depth': 1000, 'chunk_interval_s': 0.5, 'chunk_size': 1024 * 1024,
+            'queue_depth': 10000, 'chunk_interval_s': 0.5, 'chunk_size': 1024 * 1024,
             'compression': 'zstd', 'split_duration_s': 0.0, 'split_size_mb': 0.0,
             'duration_s': 0.0, 'drain_max': 256,
         }

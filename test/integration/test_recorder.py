@@ -1,4 +1,4 @@
-"""The recorder node in real executors: a test publisher, the lockstep plant + controller, signals."""
+"""The recorder node in real executors: test publisher, lockstep plant + controller, signals."""
 from __future__ import annotations
 
 import os
@@ -166,3 +166,84 @@ def test_signal_closes_the_recorder_subprocess_cleanly(context, tmp_path, sig):
     assert reader.report.complete, reader.report.problems
     assert len(messages) == sent
     assert (tmp_path / 'sig' / 'metadata.yaml').exists()
+
+
+def test_replay_republishes_a_recorded_bag(context, tmp_path):
+    import threading
+
+    from dz_control.analyze import replay
+    from test.unit.synthetic_run import write_run
+
+    syn = write_run(tmp_path / 'src', duration_s=0.25)
+    got: list[int] = []
+    listener = Node('replay_listener', context=context)
+    listener.create_subscription(JointState, 'joint_states',
+                                 lambda m: got.append(m.header.stamp.nanosec), STATE_QOS)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener)
+    sent: list[int] = []
+    worker = threading.Thread(target=lambda: sent.append(
+        replay(syn.path, fast=False, topics=['/joint_states'], wait_s=10.0)))
+    try:
+        worker.start()
+        assert spin_until(executor, lambda: len(got) >= 500, 20.0), len(got)
+        worker.join(timeout=10)
+    finally:
+        listener.destroy_node()
+    assert sent == [500]
+    assert got == [k * PERIOD_NS for k in range(500)]
+
+
+@pytest.mark.perf
+@pytest.mark.parametrize('rate_hz, pub_depth', [(2000.0, 100), (2000.0, 5000), (5000.0, 5000)])
+def test_recorder_throughput_benchmark(context, tmp_path, rate_hz, pub_depth, capsys):
+    """Figures for bags/README.md (printed, not asserted): a separate recorder process against
+    three JointState topics published at ``rate_hz`` for 10 s from this process, reliable with a
+    publisher history of ``pub_depth`` (100 = the plant's STATE_QOS)."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=pub_depth,
+                     reliability=ReliabilityPolicy.RELIABLE)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, '-c', 'import sys; from dz_control.record_node import main; '
+         'sys.exit(main())', '--ros-args', '-p', f'output_dir:={tmp_path}', '-p', 'bag_name:=b',
+         '-p', f'rate_hz:={rate_hz}',
+         '-p', 'topics:=[joint_states, drive/command, controller/analysis]'],
+        env=env, cwd=ROOT, stderr=subprocess.DEVNULL)
+    node = Node('bench_pub', context=context)
+    pubs = [node.create_publisher(JointState, t, qos)
+            for t in ('joint_states', 'drive/command', 'controller/analysis')]
+    try:
+        deadline = time.monotonic() + 20.0
+        while any(p.get_subscription_count() == 0 for p in pubs):
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        time.sleep(0.5)
+        analysis = JointState()
+        analysis.name = [f's{i}' for i in range(10)]
+        analysis.position = [0.1 * i for i in range(10)]
+        n = int(rate_hz * 10)
+        start = time.perf_counter()
+        for k in range(n):
+            while time.perf_counter() < start + k / rate_hz:
+                pass
+            state = _state(k)
+            analysis.header.stamp = state.header.stamp
+            pubs[0].publish(state)
+            pubs[1].publish(state)
+            pubs[2].publish(analysis)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=30)
+    finally:
+        node.destroy_node()
+        if proc.poll() is None:
+            proc.kill()
+    reader = BagReader(tmp_path / 'b')
+    got = sum(1 for _ in reader.messages())
+    size = sum(p.stat().st_size for p in (tmp_path / 'b').glob('*.mcap'))
+    with capsys.disabled():
+        print(f'\nrecorder at {3 * rate_hz:.0f} msg/s offered, publisher depth {pub_depth}: '
+              f'recorded {got}/{3 * n} '
+              f'({100 * (1 - got / (3 * n)):.2f} % lost), bag {size / 1e6:.2f} MB per 10 s')

@@ -1,4 +1,4 @@
-"""A synthetic 2 kHz PMSM-like run written with our BagWriter (shared by the bag/analysis tests)."""
+"""A synthetic 2 kHz PMSM-like run written with our BagWriter (bag and analysis tests)."""
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -179,7 +179,8 @@ _KILLED_WRITER = textwrap.dedent('''
     store = typestore()
     JS = store.types['sensor_msgs/msg/JointState']
     H = store.types['std_msgs/msg/Header']; T = store.types['builtin_interfaces/msg/Time']
-    bag = BagWriter({path!r}, chunk_interval_s=0.2, custom_data={{'dz_servo.params.x.yaml': 'a: 1'}})
+    bag = BagWriter({path!r}, chunk_interval_s=0.2,
+                    custom_data={{'dz_servo.params.x.yaml': 'a: 1'}})
     ids = [bag.add_topic(t, 'sensor_msgs/msg/JointState')
            for t in ('/joint_states', '/drive/command', '/controller/analysis')]
     start = time.monotonic(); k = 0
