@@ -52,10 +52,10 @@ from dz_plant.config import ParamSpec, resolve
 from dz_plant.errors import ParameterError
 from dz_plant.simulator import PlantSimulator
 
-__all__ = ['DEFAULT_STEP_V', 'PARAMETER_NAMES', 'DeadZoneFit', 'IdentifyConfig', 'ReducedSweep', 'SweepRecord',
-           'SweepSchedule', 'design_sweep', 'fit_deadzone', 'identify', 'identify_config',
-           'identify_defaults', 'read_sweep_bag', 'reduce_sweep', 'run_sweep_offline',
-           'write_parameter_file']
+__all__ = ['DEFAULT_STEP_V', 'PARAMETER_NAMES', 'DeadZoneFit', 'IdentifyConfig', 'ReducedSweep',
+           'SweepRecord', 'SweepSchedule', 'design_sweep', 'fit_deadzone', 'identify',
+           'identify_config', 'identify_defaults', 'read_sweep_bag', 'reduce_sweep',
+           'run_sweep_offline', 'write_parameter_file']
 
 #: Order of the fitted parameters in arrays and covariances.
 PARAMETER_NAMES = ('m_p', 'b_p', 'm_n', 'b_n')
@@ -597,8 +597,8 @@ def _check_monotonic(v: NDArray[np.float64], y: NDArray[np.float64], span: float
 
     Works on the per-level medians (robust to one bad repeat of a level) smoothed by a 5-point
     running median (robust to two adjacent bad levels), so isolated outliers, which the fit
-    trims, do not count as non-monotonic. The tolerance is 5 sqrt(2) times the noise of a level, estimated
-    from the MAD of second differences (zero on the linear branches and in the band).
+    trims, do not count as non-monotonic. The tolerance is 5 sqrt(2) times the noise of a level,
+    estimated from the MAD of second differences (zero on the linear branches and in the band).
     """
     levels, med = _level_medians(v, y)
     # 5-point running median (3 at the ends): two adjacent bad levels, e.g. the first steps of
@@ -683,11 +683,11 @@ def fit_deadzone(voltage: ArrayLike, torque: ArrayLike, weights: ArrayLike | Non
     for side, active, param, other in (('positive', right, 'b_p', 'sweep.v_max'),
                                        ('negative', left, 'b_n', 'sweep.v_min')):
         if len(active) == 0:
+            reach = np.max(np.abs(v[v > 0] if side == 'positive' else v[v < 0]))
             raise IdentificationError(
                 f'the sweep does not cross the {side} breakpoint {param}: no voltage gives a '
                 f'torque clearly beyond the noise ({threshold:.3g} N m) on that side; extend '
-                f'{other} (|V| up to {np.max(np.abs(v[v > 0] if side == "positive" else v[v < 0])):.6g} V '
-                'was swept)')
+                f'{other} (|V| up to {reach:.6g} V was swept)')
         if len(active) < min_branch_points:
             raise IdentificationError(
                 f'too few points on the {side} branch: {len(active)} distinct voltage level(s) '
@@ -883,7 +883,7 @@ def _stamp_s(msg: Any) -> float:
 def read_sweep_bag(path: str | os.PathLike[str], joint: str = '',
                    state_topic: str = 'joint_states',
                    command_topic: str = 'drive/command') -> tuple[SweepRecord, str]:
-    """Read a recorded sweep from a rosbag2 (or ROS 1) bag with :class:`rosbags.highlevel.AnyReader`.
+    """Read a recorded sweep from a rosbag2 (or ROS 1) bag with rosbags' ``AnyReader``.
 
     Topics match by name suffix, so ``/joint_states`` and ``/ns/joint_states`` both count; the
     header stamps (sim time) are used, not the recording times.

@@ -357,7 +357,8 @@ def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
         prog='dz-identify',
         description='Blocked-rotor dead-zone identification: sweep the plant (or read a bag), '
                     'fit m_p, b_p, m_n, b_n, write a controller parameter file. ROS arguments '
-                    '(--ros-args -p sweep.v_max:=0.5 --params-file config/pmsm.yaml) pass through.')
+                    '(--ros-args -p sweep.v_max:=0.5 --params-file config/pmsm.yaml) pass '
+                    'through.')
     parser.add_argument('--output', '-o', metavar='PATH',
                         help='parameter file to write (overrides the output parameter)')
     parser.add_argument('--from-bag', metavar='BAG',

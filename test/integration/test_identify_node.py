@@ -120,7 +120,8 @@ def test_default_pmsm_sweep(context, nodes, tmp_path, capsys):
     plant = PlantNode(parameter_overrides={**scenario['plant'], 'clock_mode': 'lockstep'},
                       context=context)
     out = tmp_path / 'pmsm_identified.yaml'
-    node, _ = _run(context, nodes, plant, {**scenario['identify'], 'output': str(out)}, timeout_s=180.0)
+    node, _ = _run(context, nodes, plant, {**scenario['identify'], 'output': str(out)},
+                   timeout_s=180.0)
     assert node.finished.result() is True, node.error
     truth = _check_recovered(node.fit, PAPER)
     assert all(node.fit.contains(*truth, simultaneous=True)), node.fit.summary_lines()

@@ -308,7 +308,8 @@ def test_fit_rejects_non_finite(which, index, value):
     v, y = _points()
     w = np.ones_like(v)
     {'torque': y, 'voltage': v, 'weights': w}[which][index] = value
-    with pytest.raises(IdentificationError, match=f'non-finite {which.rstrip("s")}.*index {index}'):
+    match = f'non-finite {which.rstrip("s")}.*index {index}'
+    with pytest.raises(IdentificationError, match=match):
         fit_deadzone(v, y, weights=w)
 
 
