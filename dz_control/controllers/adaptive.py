@@ -118,16 +118,23 @@ class AdaptiveRobustGains:
                     f'gains.theta_0[{i}] must lie in [{lo}, {hi}], got {self.theta_0[i]}')
 
 
-def fuzzy_basis(z: float) -> NDArray[np.float64]:
+def fuzzy_basis(z: ArrayLike) -> NDArray[np.float64]:
     """Normalized fuzzy basis ``xi(z)`` of eq. 45 (7 Gaussian memberships), sums to 1.
 
     ``mu_i(z) = exp(-(0.1 z - (i - 4))^2 / (2 * 0.4247^2))``; ``xi_i = mu_i / sum_j mu_j``. The
     normalization is done in the log domain so that a large ``|z|`` (all ``mu_i`` underflow)
     still gives the nearest outer rule instead of ``0/0``.
+
+    Args:
+        z: Sliding variable, shape ``(...)`` (a scalar for one run, ``(N,)`` for a batch).
+
+    Returns:
+        ``xi``, shape ``(..., 7)``.
     """
-    log_mu = -(FUZZY_SCALE * z - FUZZY_CENTERS) ** 2 / (2.0 * FUZZY_WIDTH ** 2)
-    w = np.exp(log_mu - log_mu.max())
-    return w / w.sum()
+    log_mu = -(FUZZY_SCALE * np.asarray(z, dtype=float)[..., None] - FUZZY_CENTERS) ** 2 / (
+        2.0 * FUZZY_WIDTH ** 2)
+    w = np.exp(log_mu - log_mu.max(axis=-1, keepdims=True))
+    return w / w.sum(axis=-1, keepdims=True)
 
 
 def project(theta: ArrayLike, update: ArrayLike, lo: ArrayLike,
@@ -155,10 +162,15 @@ class AdaptiveRobust(Controller):
     params: AdaptiveRobustGains
 
     def reset(self) -> None:
-        """Estimates back to ``theta_0`` and ``lambda_0``."""
+        """Estimates back to ``theta_0`` and ``lambda_0``.
+
+        For one run the estimates are ``(3,)`` and a float; in a batch (:mod:`dz_control.batch`)
+        they become ``(N, 3)`` and ``(N,)`` at the first step, by broadcasting against the state.
+        """
         self.theta_hat = np.array(self.params.theta_0, dtype=float)
-        self.lambda_hat = float(self.params.lambda_0)
-        self._signals: dict[str, float] = {}
+        lam = np.array(self.params.lambda_0, dtype=float)
+        self.lambda_hat = float(lam) if lam.ndim == 0 else lam
+        self._signals: dict[str, Any] = {}
 
     def set_params(self, params: Any) -> None:
         """Replace the gains, keeping the estimates (clipped into the new bounds)."""
@@ -166,55 +178,95 @@ class AdaptiveRobust(Controller):
         self.params = params
         self.theta_hat = np.clip(self.theta_hat, params.theta_min, params.theta_max)
 
-    def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> float:
-        """Effort ``u`` (N m) for one sample of period ``dt`` (s), then adapt the estimates."""
+    def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> Any:
+        """Effort ``u`` (N m) for one sample of period ``dt`` (s), then adapt the estimates.
+
+        Batch-capable: with ``state.position`` and ``state.velocity`` of shape
+        ``(N, n_joints)`` the law runs for ``N`` runs at once and returns ``u`` of shape
+        ``(N,)``; every scalar gain may then be an array of shape ``(N,)`` (one value per run).
+        One run (shape ``(n_joints,)``) returns a float, as before. Both use the same
+        operations row by row (``np.vecdot`` is the 1-D ``dot``/``norm`` per row), so a batch
+        row reproduces the single run bit for bit.
+        """
         p = self.params
         joint = self.model.actuated_joint if self.model is not None else 0
-        x1 = float(state.position[joint])
-        x2 = float(state.velocity[joint])
+        position = np.asarray(state.position, dtype=float)
+        batch = position.ndim > 1
+        x1 = position[..., joint]
+        x2 = np.asarray(state.velocity, dtype=float)[..., joint]
+        if not batch:
+            # Python floats keep the one-run path (2 kHz in the node) cheap.
+            x1, x2 = float(x1), float(x2)
         e = x1 - ref.position
         de = x2 - ref.velocity
         z = de + p.k_z * e
         x2eq = ref.velocity - p.k_z * e
         dx2eq = ref.acceleration - p.k_z * de
-        phi = np.array([-dx2eq, -x2, 1.0])
+        phi = _stack_last(-dx2eq, -x2, 1.0) if batch else np.array([-dx2eq, -x2, 1.0])
 
-        u_a = -p.k_a * z - float(self.theta_hat @ phi)
+        u_a = -p.k_a * z - (np.vecdot(self.theta_hat, phi) if batch
+                            else float(self.theta_hat @ phi))
 
         xi = fuzzy_basis(z)
-        xi_norm = float(np.linalg.norm(xi))
+        xi_norm = np.sqrt(np.vecdot(xi, xi)) if batch else float(np.linalg.norm(xi))
         psi_f = xi_norm ** 2 / (4.0 * p.beta_f ** 2)
-        u_f = -self.lambda_hat * psi_f * z if self.fuzzy else 0.0
+        if self.fuzzy:
+            u_f = -self.lambda_hat * psi_f * z
+        else:
+            u_f = np.zeros(np.shape(z)) if batch else 0.0
 
-        theta_span = float(np.linalg.norm(np.subtract(p.theta_max, p.theta_min)))
-        m_d = xi_norm * math.sqrt(1.0 + x1 * x1 + x2eq * x2eq) + 1.0
-        h_r = theta_span * float(np.linalg.norm(phi)) + p.b_d * m_d
+        theta_span = _norm(np.subtract(p.theta_max, p.theta_min))
+        m_d = xi_norm * (np.sqrt if batch else math.sqrt)(1.0 + x1 * x1 + x2eq * x2eq) + 1.0
+        phi_norm = np.sqrt(np.vecdot(phi, phi)) if batch else float(np.linalg.norm(phi))
+        h_r = theta_span * phi_norm + p.b_d * m_d
         k_r = h_r * h_r / (4.0 * p.eps)
-        if p.robust_gain_limit > 0.0:
-            k_r = min(k_r, p.robust_gain_limit)
+        limit = p.robust_gain_limit
+        if not isinstance(limit, (int, float)) or limit > 0.0:
+            k_r = np.where(np.greater(limit, 0.0), np.minimum(k_r, limit), k_r)
         u_r = -k_r * z
 
         u = u_a + u_f + u_r
-        if p.effort_limit > 0.0:
-            u = min(max(u, -p.effort_limit), p.effort_limit)
+        limit = p.effort_limit
+        if not isinstance(limit, (int, float)) or limit > 0.0:
+            u = np.where(np.greater(limit, 0.0), np.clip(u, -limit, limit), u)
 
+        out = (lambda v: v) if batch else float
         self._signals = {
-            'theta_hat_1': float(self.theta_hat[0]), 'theta_hat_2': float(self.theta_hat[1]),
-            'theta_hat_3': float(self.theta_hat[2]), 'lambda_hat': self.lambda_hat,
-            'z': z, 'u_a': u_a, 'u_f': u_f, 'u_r': u_r,
+            'theta_hat_1': out(self.theta_hat[..., 0]),
+            'theta_hat_2': out(self.theta_hat[..., 1]),
+            'theta_hat_3': out(self.theta_hat[..., 2]), 'lambda_hat': out(self.lambda_hat),
+            'z': out(z), 'u_a': out(u_a), 'u_f': out(u_f), 'u_r': out(u_r),
         }
 
         # Explicit Euler over the sample period, after the control used the current estimates.
-        update = project(self.theta_hat, np.asarray(p.gamma) * phi * z, p.theta_min, p.theta_max)
-        self.theta_hat = np.clip(self.theta_hat + dt * update, p.theta_min, p.theta_max)
+        lo, hi = p.theta_min, p.theta_max
+        z_col = z[..., None] if batch else z
+        update = project(self.theta_hat, np.asarray(p.gamma) * phi * z_col, lo, hi)
+        self.theta_hat = np.clip(self.theta_hat + dt * update, lo, hi)
         if self.fuzzy:
-            self.lambda_hat += dt * p.k_f * (psi_f * z * z - p.gamma_f * (self.lambda_hat
-                                                                          - p.lambda_0))
-        return u
+            self.lambda_hat = self.lambda_hat + dt * p.k_f * (
+                psi_f * z * z - p.gamma_f * (self.lambda_hat - p.lambda_0))
+            if not batch:
+                self.lambda_hat = float(self.lambda_hat)
+        return out(u)
 
-    def signals(self) -> dict[str, float]:
+    def signals(self) -> dict[str, Any]:
         """``theta_hat_1..3``, ``lambda_hat``, ``z``, ``u_a``, ``u_f``, ``u_r`` of the last step."""
         return dict(self._signals)
+
+
+def _stack_last(*parts: Any) -> NDArray[np.float64]:
+    """Stack broadcast parts along a new last axis: ``(...)`` parts give ``(..., len(parts))``."""
+    return np.stack(np.broadcast_arrays(*[np.asarray(v, dtype=float) for v in parts]), axis=-1)
+
+
+def _norm(a: ArrayLike) -> Any:
+    """Euclidean norm over the last axis; ``np.vecdot`` is the 1-D ``dot`` per row, so a batch
+    row equals the one-run ``np.linalg.norm`` exactly."""
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 1:
+        return float(np.linalg.norm(a))
+    return np.sqrt(np.vecdot(a, a))
 
 
 class AFRC(AdaptiveRobust):

@@ -60,9 +60,12 @@ class PDDZGains:
                           exclusive=False)
 
 
-def pd_law(error: float, error_rate: float, k_p: float, k_d: float, model_term: float,
-           k_sign: float) -> dict[str, float]:
+def pd_law(error: Any, error_rate: Any, k_p: Any, k_d: Any, model_term: Any,
+           k_sign: Any) -> dict[str, Any]:
     """``u = -k_p e - k_d e' + model_term - k_sign sign(e')`` and its parts.
+
+    Elementwise: scalars give floats; arrays of shape ``(N,)`` (a batch of runs, per-run gains
+    allowed) give arrays.
 
     Args:
         error: Angle error ``e12`` (rad).
@@ -77,7 +80,8 @@ def pd_law(error: float, error_rate: float, k_p: float, k_d: float, model_term: 
     """
     p_term = -k_p * error
     d_term = -k_d * error_rate
-    sign_term = -k_sign * float(np.sign(error_rate))
+    sign = np.sign(error_rate)
+    sign_term = -k_sign * (float(sign) if np.ndim(sign) == 0 else sign)
     return {'u': p_term + d_term + model_term + sign_term, 'p_term': p_term, 'd_term': d_term,
             'model_term': model_term, 'sign_term': sign_term}
 
@@ -101,18 +105,24 @@ class _PendulumPD(Controller):
         """Stateless law: only the last signals are cleared."""
         self._signals = {}
 
-    def _model_term(self, q: np.ndarray, qd: np.ndarray) -> float:
+    def _model_term(self, q: np.ndarray, qd: np.ndarray) -> Any:
         raise NotImplementedError
 
-    def _sign_gain(self) -> float:
+    def _sign_gain(self) -> Any:
         return 0.0
 
-    def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> float:
-        """Desired effort on the actuated joint (N or N m) for one sample."""
+    def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> Any:
+        """Desired effort on the actuated joint (N or N m) for one sample.
+
+        Batch-capable: positions and velocities of shape ``(N, 2)`` give ``u`` of shape
+        ``(N,)`` (gains may be per-run arrays of shape ``(N,)``); one run gives a float.
+        """
         q = np.asarray(state.position, dtype=float)
         qd = np.asarray(state.velocity, dtype=float)
-        error = float(q[self.regulated] - ref.position)
-        error_rate = float(qd[self.regulated] - ref.velocity)
+        error = q[..., self.regulated] - ref.position
+        error_rate = qd[..., self.regulated] - ref.velocity
+        if q.ndim == 1:
+            error, error_rate = float(error), float(error_rate)
         out = pd_law(error, error_rate, self.params.k_p, self.params.k_d,
                      self._model_term(q, qd), self._sign_gain())
         self._signals = {'error': error, 'error_rate': error_rate, **out}
@@ -129,8 +139,8 @@ class PDGravity(_PendulumPD):
     name: ClassVar[str] = 'pd_gravity'
     params_type: ClassVar[type] = PDGravityGains
 
-    def _model_term(self, q: np.ndarray, qd: np.ndarray) -> float:
-        return float(self.pendulum.gravity(q)[self.actuated])
+    def _model_term(self, q: np.ndarray, qd: np.ndarray) -> Any:
+        return _scalar_if_one_run(self.pendulum.gravity(q)[..., self.actuated])
 
 
 class PDDZ(_PendulumPD):
@@ -139,8 +149,13 @@ class PDDZ(_PendulumPD):
     name: ClassVar[str] = 'pddz'
     params_type: ClassVar[type] = PDDZGains
 
-    def _model_term(self, q: np.ndarray, qd: np.ndarray) -> float:
-        return float(self.pendulum.n_vector(q, qd)[self.actuated])
+    def _model_term(self, q: np.ndarray, qd: np.ndarray) -> Any:
+        return _scalar_if_one_run(self.pendulum.n_vector(q, qd)[..., self.actuated])
 
-    def _sign_gain(self) -> float:
-        return float(self.params.k_sign)
+    def _sign_gain(self) -> Any:
+        return _scalar_if_one_run(self.params.k_sign)
+
+
+def _scalar_if_one_run(value: Any) -> Any:
+    """A float for one run, the ``(N,)`` array for a batch."""
+    return float(value) if np.ndim(value) == 0 else np.asarray(value, dtype=float)
