@@ -11,6 +11,8 @@ plant:
     command_timeout_s: 0.05      # realtime watchdog: torque-off after 100 missed samples
     lockstep_timeout_s: 5.0
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
+    wait_for_commander: true   # realtime: tick only once a controller is connected
+    min_subscribers: 1        # dz-run sets 2 when it records (controller + recorder)
     joint_prefix: ''
     # True dead-zone, paper 001 notation m = 1, b_r(t) = 0.4 + 0.1 sin t, b_l(t) = 0.4 - 0.1 sin t,
     # converted at the boundary (SPEC 1): b_p(t) = b_r(t), b_n(t) = -b_l(t) = -0.4 + 0.1 sin t.

@@ -14,6 +14,8 @@ plant:
     command_timeout_s: 0.05
     lockstep_timeout_s: 5.0
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
+    wait_for_commander: true   # realtime: tick only once a controller is connected
+    min_subscribers: 1        # dz-run sets 2 when it records (controller + recorder)
     joint_prefix: ''
     # True dead-zone: m = 1, b_r(t) = 0.5 + sin t, b_l(t) = 0.5 - sin t (the band moves and
     # stays 1 wide, b_r < 0 for part of the period). b_p = b_r, b_n = -b_l = -0.5 + sin t.

@@ -16,6 +16,8 @@ plant:
     lockstep_timeout_s: 5.0      # lockstep: a state unanswered this long is an error, not a hang
     joint_prefix: ''
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
+    wait_for_commander: true   # realtime: tick only once a controller is connected
+    min_subscribers: 1        # dz-run sets 2 when it records (controller + recorder)
     # True dead-zone of the amplifier (not in the paper). v stays a voltage: an amplifier gain of
     # about 5 N m/V maps the +-10 V DAC to +-50 N m, covering the printed gains' largest demand
     # (PD: K_p * 0.1 rad = 40 N m at t = 0, i.e. v = -9 V), so the rig's DAC limits are kept and

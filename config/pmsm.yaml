@@ -10,6 +10,8 @@ plant:
     lockstep_timeout_s: 5.0      # lockstep: a state unanswered this long is an error, not a hang
     joint_prefix: ''
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
+    wait_for_commander: true   # realtime: tick only once a controller is connected
+    min_subscribers: 1        # dz-run sets 2 when it records (controller + recorder)
     # True dead-zone of the amplifier input: paper 002 section 4.2 identified values.
     deadzone.m_p: 36.65          # N m/V
     deadzone.b_p: 0.082          # V

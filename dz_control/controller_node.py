@@ -33,6 +33,7 @@ from sensor_msgs.msg import JointState
 
 from dz_control.config import build_control_law, controller_defaults, controller_gains
 from dz_control.inverse import DeadZoneEstimate
+from dz_control.loop import DirectSpinner, hot_subscriptions
 from dz_plant.config import resolve
 from dz_plant.errors import ParameterError
 from dz_plant.plant_node import STATE_QOS
@@ -192,8 +193,12 @@ def main(args: list[str] | None = None) -> int:
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    # Take joint states directly (the executor's per-callback wait-set rebuild costs more than
+    # the control law); block in a wait set on them when idle so the process does not spin.
+    spinner = DirectSpinner(executor, hot_subscriptions([node], ('joint_states',)),
+                            idle_after_s=0.0)
     try:
-        executor.spin()
+        spinner.spin_until(lambda: not rclpy.ok())
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -8,8 +8,9 @@ their callbacks in this thread; everything else (services, timers, parameter eve
 by a regular executor every ``housekeeping_s``. Messages still go through the middleware, so
 what a bag or another process sees is unchanged.
 
-When nothing arrives for a while it backs off with short sleeps, so an idle or stalled loop
-does not burn a core.
+When nothing arrives for ``idle_after_s`` it blocks in an rcl wait set on just the hot
+subscriptions (up to the next housekeeping turn), so an idle or stalled loop does not burn a
+core, and a message still wakes it at once.
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from rclpy.executors import Executor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 
 __all__ = ['DirectSpinner', 'hot_subscriptions']
@@ -36,19 +38,30 @@ class DirectSpinner:
         executor: An executor holding all the nodes (for services, timers, parameters).
         subscriptions: The hot subscriptions to poll.
         housekeeping_s: How often the executor gets a non-blocking turn (s).
-        idle_sleep_s: Sleep when a polling round found nothing for longer than ``idle_after_s``.
-        idle_after_s: Busy-poll this long before sleeping (s).
+        idle_after_s: Busy-poll this long after the last message before blocking (s); 0 blocks
+            as soon as a round finds nothing (lowest CPU, a few tens of us more latency).
     """
 
     def __init__(self, executor: Executor, subscriptions: list[Subscription],
-                 housekeeping_s: float = 0.01, idle_sleep_s: float = 50e-6,
-                 idle_after_s: float = 2e-3) -> None:
+                 housekeeping_s: float = 0.01, idle_after_s: float = 2e-3) -> None:
         self.executor = executor
         self.subscriptions = subscriptions
         self.housekeeping_ns = int(housekeeping_s * 1e9)
-        self.idle_sleep_s = idle_sleep_s
         self.idle_after_ns = int(idle_after_s * 1e9)
         self.taken = 0
+        context = executor.context
+        self._context_handle = context.handle
+        self._wait_set = _rclpy.WaitSet(len(subscriptions), 0, 0, 0, 0, 0, context.handle)
+
+    def _block(self, timeout_ns: int) -> None:
+        """Wait until a hot subscription has data or ``timeout_ns`` passes."""
+        ws = self._wait_set
+        with self._context_handle:
+            ws.clear_entities()
+            for sub in self.subscriptions:
+                with sub.handle:
+                    ws.add_subscription(sub.handle)
+            ws.wait(max(timeout_ns, 0))
 
     def _poll_once(self) -> int:
         n = 0
@@ -56,7 +69,10 @@ class DirectSpinner:
             with sub.handle:
                 taken = sub.handle.take_message(sub.msg_type, sub.raw)
             if taken is not None:
-                sub.callback(taken[0])
+                if sub._callback_type is Subscription.CallbackType.MessageOnly:
+                    sub.callback(taken[0])
+                else:
+                    sub.callback(*taken)
                 n += 1
         return n
 
@@ -73,8 +89,8 @@ class DirectSpinner:
             if n:
                 self.taken += n
                 last_activity = now
-            elif now - last_activity > self.idle_after_ns:
-                time.sleep(self.idle_sleep_s)
+            elif now - last_activity >= self.idle_after_ns:
+                self._block(min(next_house - now, 1_000_000))
             if now >= next_house:
                 self.executor.spin_once(timeout_sec=0.0)
                 next_house = time.monotonic_ns() + self.housekeeping_ns

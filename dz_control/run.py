@@ -118,22 +118,90 @@ def _apply_overrides(sections: dict[str, dict[str, Any]], args: argparse.Namespa
     plant['duration_s'] = float(duration)
 
 
+def _write_params_file(path: Path, sections: dict[str, dict[str, Any]]) -> None:
+    import yaml
+    data = {node: {'ros__parameters': dict(values)} for node, values in sections.items()
+            if node in ('plant', 'controller')}
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+class _ProcessLoop:
+    """Plant and controller as two processes (``python -m`` of their executables)."""
+
+    def __init__(self, sections: dict[str, dict[str, Any]], workdir: Path) -> None:
+        import subprocess
+        params = workdir / 'run_params.yaml'
+        _write_params_file(params, sections)
+        self._logs = {name: open(workdir / f'{name}.log', 'w+') for name in ('plant', 'controller')}
+        self.procs = {
+            name: subprocess.Popen(
+                [sys.executable, '-m', module, '--ros-args', '--params-file', str(params)],
+                stdout=self._logs[name], stderr=subprocess.STDOUT)
+            for name, module in (('controller', 'dz_control.controller_node'),
+                                 ('plant', 'dz_plant.plant_node'))}
+
+    def log_tail(self, name: str, lines: int = 5) -> str:
+        f = self._logs[name]
+        f.flush()
+        f.seek(0)
+        return ' | '.join(f.read().strip().splitlines()[-lines:])
+
+    def close(self) -> None:
+        import signal
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in self.procs.values():
+            try:
+                proc.wait(timeout=5.0)
+            except Exception:  # noqa: BLE001 - last resort on a hung child
+                proc.kill()
+                proc.wait()
+        for f in self._logs.values():
+            f.close()
+
+
+def _parse_diagnostics(msg: Any) -> dict[str, str]:
+    for status in msg.status:
+        if status.name.endswith('servo drive'):
+            return {kv.key: kv.value for kv in status.values}
+    return {}
+
+
 def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
                  stall_timeout_s: float = 10.0, startup_timeout_s: float = 20.0,
-                 out_dir: Path | None = None) -> RunResult:
-    """Run plant + controller through ROS 2 in this process until ``run.duration_s``.
+                 out_dir: Path | None = None, processes: bool | None = None,
+                 record: bool = False, param_files: Sequence[Path] = ()) -> RunResult:
+    """Run plant + controller through ROS 2 until ``run.duration_s`` of sim time.
+
+    Args:
+        scenario: Name for the summary.
+        sections: Flat parameters per node (``plant``, ``controller``, ``run``).
+        stall_timeout_s: Fail when no sample advances for this long (s).
+        startup_timeout_s: Fail when the loop has not started after this long (s).
+        out_dir: Where the outputs go; with ``record`` the bag is this directory.
+        record: Record the run with the :class:`~dz_control.record_node.Recorder` (MCAP).
+        param_files: Parameter files to embed in the bag (the effective parameters of the run
+            are always embedded as ``run_params.yaml``).
+        processes: Run plant and controller as separate processes. Default: in lockstep one
+            process (a callback ping-pong, fastest), in realtime two processes, because one
+            interpreter's GIL shared by the 2 kHz tick thread and the controller makes ticks late
+            (measured: 1,564 of 2,000 ticks/s in one process).
 
     Raises:
         ParameterError: invalid parameters (checked before any node starts).
-        RunError: a node did not come up or the loop stopped advancing.
+        RunError: a node did not come up, died, or the loop stopped advancing.
     """
     from dz_control.config import build_control_law
     from dz_plant.config import build_plant
     # Validate both sections offline first, so bad parameters fail before any DDS traffic.
     plant_cfg, _ = build_plant(sections['plant'])
     build_control_law(sections.get('controller', {}))
+    if processes is None:
+        processes = plant_cfg.clock_mode == 'realtime'
 
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -148,12 +216,11 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
     nodes: list[Any] = []
     samples: dict[str, list[float]] = {}
     stamps: list[int] = []
+    diagnostics: dict[str, str] = {}
+    loop: _ProcessLoop | None = None
+    recording: dict[str, Any] | None = None
+    workdir = Path(tempfile.mkdtemp(prefix='dz-run-'))
     try:
-        plant = PlantNode(parameter_overrides=sections['plant'], context=context)
-        nodes.append(plant)
-        controller = ControllerNode(parameter_overrides=sections.get('controller', {}),
-                                    context=context)
-        nodes.append(controller)
         collector = Node('run_collector', context=context)
         nodes.append(collector)
 
@@ -162,41 +229,115 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             for name, value in zip(msg.name, msg.position):
                 samples.setdefault(name, []).append(value)
 
-        collector.create_subscription(JointState, 'controller/analysis', on_analysis, STATE_QOS)
-        executor = SingleThreadedExecutor(context=context)
-        for node in nodes:
-            executor.add_node(node)
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            diagnostics.update(_parse_diagnostics(msg))
 
+        collector.create_subscription(JointState, 'controller/analysis', on_analysis, STATE_QOS)
+        collector.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics, 100)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(collector)
+        recorder = None
+        plant_params = dict(sections['plant'])
+        if record:
+            if out_dir is None:
+                raise ParameterError('recording needs an output directory')
+            from dz_control.record_node import Recorder
+            effective = workdir / 'run_params.yaml'
+            _write_params_file(effective, sections)
+            recorder = Recorder(context=context, parameter_overrides={
+                'output_dir': str(out_dir.parent), 'bag_name': out_dir.name,
+                'param_files': [str(effective)] + [str(p) for p in param_files]})
+            nodes.append(recorder)
+            executor.add_node(recorder)
+            # Controller and recorder both subscribe joint_states: the plant waits for both, so
+            # the bag holds state 0.
+            plant_params['min_subscribers'] = 2
+        plant: PlantNode | None = None
+        if processes:
+            loop = _ProcessLoop({**sections, 'plant': plant_params}, workdir)
+        else:
+            controller_node = ControllerNode(
+                parameter_overrides=sections.get('controller', {}), context=context)
+            nodes.append(controller_node)
+            executor.add_node(controller_node)
+        if recorder is not None:
+            # The controller's publishers must be matched before the first command is sent.
+            deadline = time.monotonic() + startup_timeout_s
+            while not recorder.all_matched(['drive/command', 'controller/analysis']):
+                if time.monotonic() > deadline:
+                    raise RunError('the recorder never matched the controller\'s topics')
+                executor.spin_once(timeout_sec=0.01)
+        if not processes:
+            plant = PlantNode(parameter_overrides=plant_params, context=context)
+            nodes.append(plant)
+            executor.add_node(plant)
         spinner = DirectSpinner(executor, hot_subscriptions(
             nodes, ('joint_states', 'drive/command', 'controller/analysis')))
+
+        def progress_now() -> int:
+            return plant.sim.step_index if plant is not None else len(stamps)
+
+        def finished() -> bool:
+            if plant is not None:
+                return plant.finished.done()
+            assert loop is not None
+            return loop.procs['plant'].poll() is not None
+
         t_start = time.monotonic()
         progress = {'t': t_start, 'step': -1}
 
         def check() -> None:
             now = time.monotonic()
-            step = plant.sim.step_index
+            if loop is not None:
+                for name, proc in loop.procs.items():
+                    if proc.poll() not in (None, 0):
+                        raise RunError(f'{name} exited with code {proc.returncode}: '
+                                       f'{loop.log_tail(name)}')
+            step = progress_now()
             if step != progress['step']:
                 progress.update(t=now, step=step)
             elif step <= 0 and now - t_start > startup_timeout_s:
                 raise RunError(f'the loop did not start within {startup_timeout_s} s: the '
                                'controller never answered the first state (discovery failed?)')
             elif step > 0 and now - progress['t'] > stall_timeout_s:
-                raise RunError(f'the loop stalled at step {step} (t = {plant.sim.t:.4f} s): no '
-                               f'progress for {stall_timeout_s} s')
+                raise RunError(f'the loop stalled at sample {step}: no progress for '
+                               f'{stall_timeout_s} s')
 
-        spinner.spin_until(plant.finished.done, check)
+        spinner.spin_until(finished, check)
         wall = time.monotonic() - t_start
-        if plant.error:
-            raise RunError(f'plant: {plant.error}')
-        steps = plant.sim.step_index
+        if plant is not None:
+            if plant.error:
+                raise RunError(f'plant: {plant.error}')
+            steps = plant.sim.step_index
+            counters = plant.counters()
+        else:
+            assert loop is not None
+            code = loop.procs['plant'].returncode
+            if code != 0:
+                raise RunError(f'plant exited with code {code}: {loop.log_tail("plant")}')
+            steps = round(duration * plant_cfg.rate_hz)
+            # The plant publishes a final diagnostics message on finishing.
+            drain = time.monotonic() + 2.0
+            spinner.spin_until(lambda: diagnostics.get('final') == 'True'
+                               or time.monotonic() > drain)
+            counters = {k: int(diagnostics.get(v, -1)) for k, v in (
+                ('rejected', 'rejected_commands'), ('stale', 'stale_commands'),
+                ('late', 'late_ticks'), ('missed', 'missed_commands'))}
         # Drain the analysis messages still in flight for the last samples.
         drain_until = time.monotonic() + 2.0
         spinner.spin_until(lambda: len(stamps) >= steps or time.monotonic() > drain_until)
-        counters = plant.counters()
+        if recorder is not None:
+            if loop is not None:
+                loop.close()  # the controller process is still up: stop it before closing
+            recording = recorder.close()
     finally:
+        if loop is not None:
+            loop.close()
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
+        import shutil
+        shutil.rmtree(workdir, ignore_errors=True)
 
     # Keep samples 0..N-1 (the controller also answers the final state, which is not applied).
     n_ns = round(duration * 1e9)
@@ -214,6 +355,10 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
         'controller': sections.get('controller', {}).get('controller', 'afrc'),
         'inverse': sections.get('controller', {}).get('inverse', 'smooth'),
     })
+    if recording is not None:
+        summary['bag'] = recording['bag']
+        summary['recorded'] = {t: v['received'] for t, v in recording['topics'].items()}
+        summary['recording_loss'] = recording['sequence_gaps'] + recording['stamp_gaps']
     return RunResult(scenario=scenario, summary=summary, steps=steps, wall_s=wall,
                      out_dir=out_dir, samples=trimmed)
 
@@ -271,7 +416,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             stamp = datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')
             out_dir = Path(args.out) if args.out else Path('bags') / f'{name}-{stamp}'
         result = run_scenario(name, sections, stall_timeout_s=args.stall_timeout,
-                              out_dir=out_dir)
+                              out_dir=out_dir, record=out_dir is not None,
+                              param_files=[scenario_path(args.scenario)])
     except ParameterError as err:
         print(f'dz-run: invalid parameter: {err}', file=sys.stderr)
         return 2
@@ -282,7 +428,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary = {k: result.summary[k] for k in result.summary}
     if result.out_dir is not None:
         write_json_atomic(result.out_dir / 'summary.json', summary)
-        print(f'outputs: {result.out_dir}/ (summary.json)')
+        print(f'outputs: {result.out_dir}/ (rosbag2 MCAP bag + summary.json); analyze with '
+              f'dz-analyze {result.out_dir}')
     if args.json:
         write_json_atomic(args.json, summary)
         print(f'summary JSON: {args.json}')

@@ -65,6 +65,12 @@ def _top_level_specs() -> dict[str, ParamSpec]:
         'joint_prefix': ParamSpec('', 'prefix for the published joint names'),
         'duration_s': ParamSpec(0.0, 'stop after this much sim time (s); 0 = run until shut down',
                                 0.0, 1e9),
+        'wait_for_commander': ParamSpec(
+            True, 'realtime: start ticking only once a drive/command publisher and a '
+            'joint_states subscriber are connected (lockstep always waits)'),
+        'min_subscribers': ParamSpec(
+            1, 'start only once joint_states has this many subscribers (e.g. controller + '
+            'recorder = 2, so a bag holds state 0)', 1, 64),
     }
 
 
@@ -97,6 +103,8 @@ class PlantConfig:
     lockstep_timeout_s: float
     joint_prefix: str
     duration_s: float
+    wait_for_commander: bool
+    min_subscribers: int
 
 
 def _typed(name: str, value: Any, default: Any) -> Any:
@@ -163,7 +171,9 @@ def plant_config(values: Mapping[str, Any]) -> tuple[PlantConfig, dict[str, Any]
                       command_timeout_s=resolved['command_timeout_s'],
                       lockstep_timeout_s=resolved['lockstep_timeout_s'],
                       joint_prefix=resolved['joint_prefix'],
-                      duration_s=resolved['duration_s'])
+                      duration_s=resolved['duration_s'],
+                      wait_for_commander=resolved['wait_for_commander'],
+                      min_subscribers=resolved['min_subscribers'])
     return cfg, resolved
 
 

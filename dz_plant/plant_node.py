@@ -57,9 +57,10 @@ _SLEEP_MARGIN_NS = 150_000
 #: Re-anchor the realtime schedule when a tick is this late (ns), rather than catching up.
 _MAX_BEHIND_NS = 20_000_000
 
-#: QoS of joint_states and drive/command: reliable, so lockstep never loses a step, and deep
-#: enough that a recorder or a slow subscriber does not drop samples at 2 kHz.
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+#: QoS of joint_states and drive/command: reliable, so lockstep never loses a step, and 1 s deep:
+#: with a history of 100 (50 ms at 2 kHz) a recorder in another process lost 0.3-1.2% of the
+#: samples on this loaded 2-core host (acknowledgements came later than 50 ms); 2000 lost none.
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                        reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -184,6 +185,7 @@ class PlantNode(Node):
             self.error = error
             self.get_logger().error(error)
         if not self.finished.done():
+            self._publish_diagnostics(final=True)
             self.finished.set_result(self.error is None)
 
     # -- commands -------------------------------------------------------------------------
@@ -242,8 +244,7 @@ class PlantNode(Node):
         if self.error is not None or self.finished.done():
             return
         if not self._started:
-            if self._state_pub.get_subscription_count() == 0 or \
-                    self._cmd_sub.get_publisher_count() == 0:
+            if not self._commander_connected():
                 return
             with self._lock:
                 self._started = True
@@ -257,7 +258,13 @@ class PlantNode(Node):
                          f'(t = {self.sim.t:.4f} s) within lockstep_timeout_s = {timeout} s')
 
     # -- realtime ---------------------------------------------------------------------------
+    def _commander_connected(self) -> bool:
+        return (self._state_pub.get_subscription_count() >= self.config.min_subscribers
+                and self._cmd_sub.get_publisher_count() > 0)
+
     def _realtime_start(self) -> None:
+        if self.config.wait_for_commander and not self._commander_connected():
+            return
         self._start_timer.cancel()
         if self._thread is None:
             self._running = True
@@ -375,7 +382,7 @@ class PlantNode(Node):
             self._values = values
         return SetParametersResult(successful=True)
 
-    def _publish_diagnostics(self) -> None:
+    def _publish_diagnostics(self, final: bool = False) -> None:
         stats = self._stats
         jit = stats.percentiles(stats.jitter_ns)
         lat = stats.percentiles(stats.latency_ns)
@@ -398,7 +405,7 @@ class PlantNode(Node):
             'latency_p99_us': f'{lat[1]:.1f}', 'late_ticks': self.late_ticks,
             'missed_commands': self.missed_commands, 'rejected_commands': self.rejected,
             'stale_commands': self.stale, 'overruns': self.overruns, 'watchdog': 'torque_off' if self.torque_off else 'ok',
-            'rotor_locked': self.sim.locked,
+            'rotor_locked': self.sim.locked, 'final': final,
         }
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray()
@@ -410,6 +417,15 @@ class PlantNode(Node):
         """Counts for summaries: rejected, stale (wrong step), late ticks, missed commands."""
         return {'rejected': self.rejected, 'stale': self.stale, 'late': self.late_ticks,
                 'missed': self.missed_commands, 'overruns': self.overruns}
+
+    def flush(self, timeout_s: float) -> None:
+        """Wait until subscribers acknowledged what was published (reliable QoS), or timeout."""
+        from rclpy.duration import Duration
+        for pub in (self._state_pub, self._diag_pub):
+            try:
+                pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9)))
+            except Exception:  # noqa: BLE001 - context already shut down
+                pass
 
     def destroy_node(self) -> None:
         """Stop the realtime thread before the node's entities go away."""
@@ -440,6 +456,7 @@ def main(args: list[str] | None = None) -> int:
         pass
     finally:
         error = node.error
+        node.flush(timeout_s=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
     return 1 if error else 0

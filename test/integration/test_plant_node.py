@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import signal
 import struct
 import subprocess
 import sys
@@ -11,11 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
+from dz_control.loop import DirectSpinner, hot_subscriptions
 from dz_plant.errors import ParameterError
 from dz_plant.plant_node import STATE_QOS, PlantNode
 
@@ -120,28 +123,88 @@ def test_lockstep_missing_command_times_out(context):
     responder.node.destroy_node()
 
 
+def _plant_process(*params: str) -> subprocess.Popen:
+    """The plant executable in its own process, as deployed (no GIL shared with the test)."""
+    args = [sys.executable, '-m', 'dz_plant.plant_node', '--ros-args', '-p',
+            'clock_mode:=realtime']
+    for p in params:
+        args += ['-p', p]
+    return subprocess.Popen(args, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _stop(proc: subprocess.Popen) -> str:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+    return err
+
+
 @pytest.mark.realtime
 def test_realtime_rate_about_2khz(context):
-    """An independent subscriber counts joint states over 2 s of wall time: about 2 kHz."""
-    plant = PlantNode(parameter_overrides={'clock_mode': 'realtime'}, context=context)
-    responder = Responder(context)
+    """An independent subscriber in another process counts joint states: about 2 kHz."""
+    proc = _plant_process('wait_for_commander:=false', 'duration_s:=4.0')
+    node = Node('rate_probe', context=context)
+    arrivals: list[int] = []
+    stamps: list[int] = []
+
+    def on_state(msg: JointState) -> None:
+        arrivals.append(time.monotonic_ns())
+        stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+
+    node.create_subscription(JointState, 'joint_states', on_state, STATE_QOS)
     ex = SingleThreadedExecutor(context=context)
-    ex.add_node(plant)
+    ex.add_node(node)
+    spinner = DirectSpinner(ex, hot_subscriptions([node], ('joint_states',)), idle_after_s=0.0)
+    try:
+        spinner.spin_until(lambda: proc.poll() is not None or len(arrivals) > 7000)
+    finally:
+        err = _stop(proc)
+        node.destroy_node()
+    assert len(arrivals) > 2000, err
+    a = np.array(arrivals[1000:])  # skip discovery and start-up
+    rate = (len(a) - 1) / ((a[-1] - a[0]) * 1e-9)
+    # Loose bound: the machine is shared; dz-bench measures the real figure.
+    assert 1600.0 < rate < 2400.0, rate
+    # Physics time is exact: every stamp is k * 0.5 ms, strictly increasing, none skipped.
+    d = np.diff(np.array(stamps))
+    assert np.all(d == 500_000), np.unique(d)
+
+
+@pytest.mark.realtime
+def test_watchdog_torque_off_and_resume(context):
+    """No command for command_timeout_s: torque off (diagnostics say so); commands resume it."""
+    proc = _plant_process('command_timeout_s:=0.05')
+    responder = Responder(context, volts=lambda ns: 0.5)
+    watchdog: list[str] = []
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            values = {kv.key: kv.value for kv in st.values}
+            if 'watchdog' in values:
+                watchdog.append(values['watchdog'])
+
+    responder.node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, 10)
+    ex = SingleThreadedExecutor(context=context)
     ex.add_node(responder.node)
-    assert spin_until(ex, lambda: len(responder.states) > 200, 20.0)
-    n0, t0 = len(responder.arrivals), time.monotonic_ns()
-    spin_until(ex, lambda: False, 2.0)
-    n1, t1 = len(responder.arrivals), time.monotonic_ns()
-    rate = (n1 - n0) / ((t1 - t0) * 1e-9)
-    stamps = np.array([s.header.stamp.sec * 10**9 + s.header.stamp.nanosec
-                       for s in responder.states])
-    plant.destroy_node()
-    responder.node.destroy_node()
-    # Loose bound: the machine is shared; the benchmark measures the real figure.
-    assert 1500.0 < rate < 2500.0, rate
-    # Physics time is exact: consecutive stamps differ by exactly one period.
-    assert np.all(np.diff(stamps) % 500_000 == 0)
-    assert np.all(np.diff(stamps) > 0)
+    try:
+        assert spin_until(ex, lambda: watchdog[-1:] == ['ok'] and len(responder.states) > 500,
+                          30.0), (watchdog, len(responder.states))
+        responder.answer = False
+        assert spin_until(ex, lambda: watchdog[-1:] == ['torque_off'], 10.0), watchdog
+        # Torque off: the torque sensor sees only its noise (0.02 N m), not DZ(0.5 V) = 15 N m.
+        n = len(responder.states)
+        assert spin_until(ex, lambda: len(responder.states) > n + 50, 10.0)
+        assert abs(np.mean([s.effort[0] for s in responder.states[-50:]])) < 0.05
+        responder.answer = True
+        assert spin_until(ex, lambda: watchdog[-1:] == ['ok'], 10.0), watchdog
+    finally:
+        _stop(proc)
+        responder.node.destroy_node()
 
 
 @pytest.mark.parametrize('cmd', [
@@ -161,26 +224,6 @@ def test_bad_commands_rejected_and_never_integrated(context, cmd):
     spin_until(ex, lambda: False, 0.1)
     assert plant.sim.step_index == 0
     np.testing.assert_array_equal(plant.sim.state, x0)
-    plant.destroy_node()
-    responder.node.destroy_node()
-
-
-@pytest.mark.realtime
-def test_watchdog_torque_off_and_resume(context):
-    plant = PlantNode(parameter_overrides={'clock_mode': 'realtime', 'command_timeout_s': 0.05},
-                      context=context)
-    responder = Responder(context, volts=lambda ns: 1.0)
-    ex = SingleThreadedExecutor(context=context)
-    ex.add_node(plant)
-    ex.add_node(responder.node)
-    assert spin_until(ex, lambda: len(responder.states) > 100 and not plant.torque_off, 20.0)
-    responder.answer = False
-    assert spin_until(ex, lambda: plant.torque_off, 5.0), 'watchdog never tripped'
-    # Torque-off: the amplifier output is 0 V whatever the held command.
-    spin_until(ex, lambda: False, 0.05)
-    assert plant.sim.measure().voltage == 0.0
-    responder.answer = True
-    assert spin_until(ex, lambda: not plant.torque_off, 5.0), 'did not resume'
     plant.destroy_node()
     responder.node.destroy_node()
 
