@@ -230,7 +230,12 @@ class AdaptiveRobust(Controller):
         if not isinstance(limit, (int, float)) or limit > 0.0:
             u = np.where(np.greater(limit, 0.0), np.clip(u, -limit, limit), u)
 
-        out = (lambda v: v) if batch else float
+        shape = np.shape(z)
+
+        def out(v: Any) -> Any:
+            # A float per signal for one run; an (N,) array each in a batch.
+            return np.broadcast_to(v, shape) if batch else float(v)
+
         self._signals = {
             'theta_hat_1': out(self.theta_hat[..., 0]),
             'theta_hat_2': out(self.theta_hat[..., 1]),
@@ -248,7 +253,7 @@ class AdaptiveRobust(Controller):
                 psi_f * z * z - p.gamma_f * (self.lambda_hat - p.lambda_0))
             if not batch:
                 self.lambda_hat = float(self.lambda_hat)
-        return out(u)
+        return np.asarray(u, dtype=float) if batch else float(u)
 
     def signals(self) -> dict[str, Any]:
         """``theta_hat_1..3``, ``lambda_hat``, ``z``, ``u_a``, ``u_f``, ``u_r`` of the last step."""
