@@ -14,6 +14,7 @@ for ``--stall-timeout`` seconds, ends the run with a clear error and exit code 1
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import os
@@ -26,7 +27,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from dz_control.errors import RunError
+from dz_control.errors import DzControlError, RunError
 from dz_control.loop import DirectSpinner, hot_subscriptions
 from dz_control.metrics import summarize
 from dz_control.scenario import load_scenario, scenario_path
@@ -363,6 +364,56 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
                      out_dir=out_dir, samples=trimmed)
 
 
+def identify_deadzone(sections: dict[str, dict[str, Any]], output: Path, *,
+                      timeout_s: float = 300.0) -> Any:
+    """Commissioning: blocked-rotor sweep of the scenario's plant with the identification node.
+
+    Runs the plant (lockstep, so the sweep is exact and fast) and the identification node in
+    one process, writes the parameter file ``output`` and returns the
+    :class:`~dz_control.identification.DeadZoneFit`.
+
+    Raises:
+        RunError: the identification failed or did not finish in ``timeout_s`` (wall).
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from dz_control.identify_node import IdentifyNode
+    from dz_plant.plant_node import PlantNode
+
+    plant_params = dict(sections['plant'], clock_mode='lockstep', duration_s=0.0)
+    identify_params = dict(sections.get('identify', {}), output=str(output))
+    context = Context()
+    rclpy.init(context=context, args=[])
+    nodes: list[Any] = []
+    try:
+        nodes.append(IdentifyNode(parameter_overrides=identify_params, context=context))
+        nodes.append(PlantNode(parameter_overrides=plant_params, context=context))
+        identify, plant = nodes
+        executor = SingleThreadedExecutor(context=context)
+        for node in nodes:
+            executor.add_node(node)
+        spinner = DirectSpinner(executor, hot_subscriptions(nodes, ('joint_states',
+                                                                    'drive/command')))
+        deadline = time.monotonic() + timeout_s
+
+        def check() -> None:
+            if time.monotonic() > deadline:
+                raise RunError(f'identification did not finish within {timeout_s} s')
+            if plant.error:
+                raise RunError(f'plant: {plant.error}')
+
+        spinner.spin_until(identify.finished.done, check)
+        if not identify.finished.result() or identify.fit is None:
+            raise RunError(f'identification failed: {identify.error}')
+        return identify.fit
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
 def format_summary(result: RunResult) -> str:
     """A small aligned table of the summary."""
     s = result.summary
@@ -399,13 +450,27 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--json', metavar='PATH', help='write the summary as JSON (atomically)')
     p.add_argument('--out', metavar='DIR', help='output directory (default bags/<scenario>-<UTC>)')
     p.add_argument('--no-record', action='store_true', help='do not write a run directory')
+    p.add_argument('--identify', action='store_true',
+                   help='commission first: identify the dead-zone on the blocked rotor, then run '
+                        'with the identified estimates (and once with the configured ones)')
     p.add_argument('--stall-timeout', type=float, default=10.0,
                    help='fail when the loop makes no progress for this long (s)')
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``dz-run``. Returns 0 on success, 1 on a run error, 2 on bad parameters."""
+    """Entry point of ``dz-run``. Returns 0 on success, 1 on a run error, 2 on bad parameters.
+
+    ``dz-run reproduce ...`` and ``dz-run sweep ...`` dispatch to the reproduction report
+    (:mod:`dz_control.reproduce`) and the Monte Carlo sweep (:func:`dz_control.batch.main_sweep`).
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ['reproduce']:
+        from dz_control.reproduce import main as reproduce_main
+        return reproduce_main(argv[1:])
+    if argv[:1] == ['sweep']:
+        from dz_control.batch import main_sweep
+        return main_sweep(argv[1:])
     args = _parser().parse_args(argv)
     try:
         sections = load_scenario(args.scenario)
@@ -415,16 +480,51 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not args.no_record:
             stamp = datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')
             out_dir = Path(args.out) if args.out else Path('bags') / f'{name}-{stamp}'
+        identified = None
+        if args.identify:
+            # Written beside, not into, the run directory: the bag writer creates that one.
+            params_file = Path(tempfile.mkdtemp(prefix='dz-id-')) / 'identified_deadzone.yaml'
+            fit = identify_deadzone(sections, params_file)
+            print(f'identified dead-zone ({params_file}):')
+            for key in ('m_p', 'b_p', 'm_n', 'b_n'):
+                low, high = fit.ci[key]
+                print(f'  {key} = {getattr(fit, key):.6g}  95% CI [{low:.6g}, {high:.6g}]  '
+                      f'(configured {sections["controller"].get(f"deadzone.{key}")})')
+            # The same run with the configured (true) estimates, for comparison.
+            truth = run_scenario(name, copy.deepcopy(sections), stall_timeout_s=args.stall_timeout)
+            identified = {'configured': {k: truth.summary[k] for k in SUMMARY_KEYS},
+                          'fit': {k: getattr(fit, k) for k in ('m_p', 'b_p', 'm_n', 'b_n')},
+                          'ci': {k: list(v) for k, v in fit.ci.items()},
+                          'r_squared': fit.r_squared, 'parameter_file': str(params_file)}
+            sections['controller'].update(
+                load_scenario(params_file)['controller'])
+            param_files = [scenario_path(args.scenario), params_file]
+        else:
+            param_files = [scenario_path(args.scenario)]
         result = run_scenario(name, sections, stall_timeout_s=args.stall_timeout,
                               out_dir=out_dir, record=out_dir is not None,
-                              param_files=[scenario_path(args.scenario)])
+                              param_files=param_files)
+        if identified is not None:
+            if out_dir is not None:
+                import shutil
+                shutil.copy2(params_file, out_dir / params_file.name)
+                identified['parameter_file'] = str(out_dir / params_file.name)
+            result.summary['identification'] = identified
     except ParameterError as err:
         print(f'dz-run: invalid parameter: {err}', file=sys.stderr)
         return 2
     except RunError as err:
         print(f'dz-run: run failed: {err}', file=sys.stderr)
         return 1
+    except (DzControlError, OSError) as err:  # BagError, IdentificationError, disk errors
+        print(f'dz-run: {type(err).__name__}: {err}', file=sys.stderr)
+        return 1
     print(format_summary(result))
+    if 'identification' in result.summary:
+        conf = result.summary['identification']['configured']
+        print('tracking with configured estimates: RMSE '
+              f'{conf["tracking_rmse"]:.4e}, max {conf["max_error"]:.4e}; with identified '
+              f'estimates (above): RMSE {result.summary["tracking_rmse"]:.4e}')
     summary = {k: result.summary[k] for k in result.summary}
     if result.out_dir is not None:
         write_json_atomic(result.out_dir / 'summary.json', summary)

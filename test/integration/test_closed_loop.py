@@ -48,3 +48,47 @@ def test_pendulums_stabilized(scenario, controller, inverse):
     # The pendulum angle stays near upright for the whole run and ends close to the set point.
     assert s['max_error'] < 0.3, s
     assert s['final_error'] < 0.05, s
+
+
+def test_dz_run_main_writes_summary_json_and_bag(tmp_path):
+    import json
+
+    from dz_control.analysis import compute_metrics, load_run
+    from dz_control.run import SUMMARY_KEYS, main
+    out = tmp_path / 'run'
+    assert main(['pmsm', '--duration', '0.5', '--out', str(out), '--json',
+                 str(tmp_path / 's.json')]) == 0
+    summary = json.loads((tmp_path / 's.json').read_text())
+    assert set(SUMMARY_KEYS) <= set(summary)
+    assert (out / 'metadata.yaml').is_file() and (out / 'summary.json').is_file()
+    assert summary['recorded']['/joint_states'] == 1001 and summary['recording_loss'] == 0
+    # The bag, read independently, gives the same tracking RMSE as the live summary.
+    metrics = compute_metrics(load_run(out))
+    assert metrics.tracking_rmse == pytest.approx(summary['tracking_rmse'], rel=1e-9)
+
+
+@pytest.mark.parametrize('argv,code', [
+    (['pmsm', '--set', 'controller.gains.k_z=-1', '--no-record'], 2),
+    (['pmsm', '--set', 'plant.deadzone.m_p=0', '--no-record'], 2),
+    (['no_such_scenario', '--no-record'], 2),
+    (['pmsm', '--controller', 'lqr', '--no-record'], 2),
+])
+def test_dz_run_bad_parameters_exit_2(argv, code, capsys):
+    from dz_control.run import main
+    assert main(argv) == code
+    assert 'invalid parameter' in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_dz_run_identify_then_run(tmp_path):
+    import json
+
+    from dz_control.run import main
+    assert main(['pmsm', '--identify', '--duration', '0.5', '--out', str(tmp_path / 'r'),
+                 '--json', str(tmp_path / 's.json')]) == 0
+    s = json.loads((tmp_path / 's.json').read_text())
+    ident = s['identification']
+    for key, true in (('m_p', 36.65), ('b_p', 0.082), ('m_n', 38.54), ('b_n', -0.063)):
+        assert ident['fit'][key] == pytest.approx(true, rel=0.01, abs=0.003)
+    assert ident['configured']['tracking_rmse'] < 2e-4 and s['tracking_rmse'] < 2e-4
+    assert (tmp_path / 'r' / 'identified_deadzone.yaml').is_file()
