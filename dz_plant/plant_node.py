@@ -28,7 +28,6 @@ import math
 import sys
 import threading
 import time
-from collections import deque
 from collections.abc import Mapping
 from typing import Any
 
@@ -64,21 +63,56 @@ STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                        reliability=ReliabilityPolicy.RELIABLE)
 
 
-class _Stats:
-    """Rolling timing statistics for diagnostics (window of the last ``n`` samples)."""
+class _Histogram:
+    """Fixed-memory distribution of durations: 1 us bins up to 100 ms, plus the exact maximum.
 
-    def __init__(self, n: int = 20000) -> None:
-        self.jitter_ns: deque[int] = deque(maxlen=n)
-        self.latency_ns: deque[int] = deque(maxlen=n)
-        self.tick_wall_ns: deque[int] = deque(maxlen=n)
+    Percentiles over a whole run (a 10-minute soak has 1.2 million ticks) at a constant 800 kB,
+    so the node's memory stays flat however long it runs.
+    """
 
-    @staticmethod
-    def percentiles(values: deque[int]) -> tuple[float, float, float]:
-        if not values:
+    BINS = 100_000
+
+    def __init__(self) -> None:
+        self.counts = np.zeros(self.BINS, dtype=np.int64)
+        self.n = 0
+        self.max_ns = 0
+
+    def add(self, ns: int) -> None:
+        self.counts[min(max(ns, 0) // 1000, self.BINS - 1)] += 1
+        self.n += 1
+        if ns > self.max_ns:
+            self.max_ns = ns
+
+    def summary_us(self) -> tuple[float, float, float]:
+        """``(p50, p99, max)`` in microseconds (bin centres, 1 us resolution)."""
+        if not self.n:
             return (math.nan, math.nan, math.nan)
-        a = np.fromiter(values, dtype=np.int64)
-        p50, p99 = np.percentile(a, [50, 99])
-        return (float(p50) / 1e3, float(p99) / 1e3, float(a.max()) / 1e3)
+        cdf = np.cumsum(self.counts)
+        p50, p99 = (float(np.searchsorted(cdf, q * self.n)) + 0.5 for q in (0.5, 0.99))
+        return (p50, p99, self.max_ns / 1e3)
+
+
+class _Stats:
+    """Timing statistics of a run: tick lateness (jitter), command latency, achieved rate."""
+
+    def __init__(self) -> None:
+        self.jitter = _Histogram()
+        self.latency = _Histogram()
+        self.first_tick_ns: int | None = None
+        self.last_tick_ns = 0
+        self.ticks = 0
+
+    def tick(self, now_ns: int, lateness_ns: int) -> None:
+        if self.first_tick_ns is None:
+            self.first_tick_ns = now_ns
+        self.last_tick_ns = now_ns
+        self.ticks += 1
+        self.jitter.add(lateness_ns)
+
+    def rate_hz(self) -> float:
+        if self.first_tick_ns is None or self.ticks < 2:
+            return math.nan
+        return (self.ticks - 1) * 1e9 / (self.last_tick_ns - self.first_tick_ns)
 
 
 class PlantNode(Node):
@@ -136,8 +170,15 @@ class PlantNode(Node):
         self._state_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self._clock_pub = self.create_publisher(Clock, '/clock', 10) if self.lockstep else None
-        self._cmd_sub = self.create_subscription(JointState, 'drive/command', self._on_command,
-                                                 STATE_QOS)
+        # In realtime the tick thread takes the commands itself, right before each step. The
+        # subscription then lives on a private node that no executor spins: an executor would
+        # wake on every command and take the GIL from the tick thread for nothing.
+        self._io: Node | None = None
+        if self.config.clock_mode == 'realtime':
+            self._io = Node(f'{self.get_name()}_io', namespace=self.get_namespace(),
+                            context=self.context, start_parameter_services=False)
+        self._cmd_sub = (self._io or self).create_subscription(
+            JointState, 'drive/command', self._on_command, STATE_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/lock_rotor', self._on_lock)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -215,7 +256,7 @@ class PlantNode(Node):
             return
         sent = self._publish_wall_ns.get(step)
         if sent is not None:
-            self._stats.latency_ns.append(now - sent)
+            self._stats.latency.add(now - sent)
         if self.lockstep:
             with self._lock:
                 if self._done() or self.error is not None:
@@ -273,6 +314,14 @@ class PlantNode(Node):
             self._thread.start()
 
     def _realtime_loop(self) -> None:
+        try:
+            self._realtime_ticks()
+        except Exception as err:  # noqa: BLE001 - reported, never a silent thread death
+            if self._running and rclpy.ok(context=self.context):
+                self._finish(f'realtime loop failed: {type(err).__name__}: {err}')
+            # else: the context was shut down under us (Ctrl-C before destroy_node): quiet exit
+
+    def _realtime_ticks(self) -> None:
         period = self.period_ns
         start = time.monotonic_ns()
         with self._lock:
@@ -297,8 +346,7 @@ class PlantNode(Node):
                 time.sleep(0)
             self._take_pending_commands()
             lateness = now - deadline
-            self._stats.jitter_ns.append(lateness)
-            self._stats.tick_wall_ns.append(now)
+            self._stats.tick(now, lateness)
             if lateness > period:
                 self.late_ticks += 1
             with self._lock:
@@ -384,10 +432,9 @@ class PlantNode(Node):
 
     def _publish_diagnostics(self, final: bool = False) -> None:
         stats = self._stats
-        jit = stats.percentiles(stats.jitter_ns)
-        lat = stats.percentiles(stats.latency_ns)
-        ticks = stats.tick_wall_ns
-        rate = ((len(ticks) - 1) * 1e9 / (ticks[-1] - ticks[0])) if len(ticks) > 1 else math.nan
+        jit = stats.jitter.summary_us()
+        lat = stats.latency.summary_us()
+        rate = stats.rate_hz()
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: servo drive'
         status.hardware_id = self.sim.model.name
@@ -399,7 +446,7 @@ class PlantNode(Node):
             status.level, status.message = DiagnosticStatus.OK, 'running'
         values = {
             'clock_mode': self.config.clock_mode, 'step': self.sim.step_index,
-            'sim_time_s': f'{self.sim.t:.6f}', 'rate_hz': f'{rate:.2f}',
+            'sim_time_s': f'{self.sim.t:.6f}', 'rate_hz': f'{rate:.2f}', 'ticks': stats.ticks,
             'jitter_p50_us': f'{jit[0]:.1f}', 'jitter_p99_us': f'{jit[1]:.1f}',
             'jitter_max_us': f'{jit[2]:.1f}', 'latency_p50_us': f'{lat[0]:.1f}',
             'latency_p99_us': f'{lat[1]:.1f}', 'late_ticks': self.late_ticks,
@@ -432,6 +479,8 @@ class PlantNode(Node):
         self._running = False
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
+        if self._io is not None:
+            self._io.destroy_node()
         super().destroy_node()
 
 
