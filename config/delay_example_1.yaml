@@ -13,6 +13,7 @@ plant:
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
     wait_for_commander: true   # realtime: tick only once a controller is connected
     min_subscribers: 1        # dz-run sets 2 when it records (controller + recorder)
+    realtime_priority: 50      # realtime executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
     joint_prefix: ''
     # True dead-zone, paper 001 notation m = 1, b_r(t) = 0.4 + 0.1 sin t, b_l(t) = 0.4 - 0.1 sin t,
     # converted at the boundary (SPEC 1): b_p(t) = b_r(t), b_n(t) = -b_l(t) = -0.4 + 0.1 sin t.
@@ -53,6 +54,7 @@ controller:
     model: delay_example_1       # nominal model: fixes the order n = 2 the gains must have
     regulated_joint: 0           # x1
     command_timeout_s: 0.5
+    realtime_priority: 50      # executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
     deadzone.m_p: 1.0            # m_min (m_r = m_l = 1, constant)
     deadzone.b_p: 0.5            # b_r_max = sup(0.4 + 0.1 sin t), the paper's bar b_r = 0.5
     deadzone.m_n: 1.0            # m_min

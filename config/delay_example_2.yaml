@@ -16,6 +16,7 @@ plant:
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
     wait_for_commander: true   # realtime: tick only once a controller is connected
     min_subscribers: 1        # dz-run sets 2 when it records (controller + recorder)
+    realtime_priority: 50      # realtime executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
     joint_prefix: ''
     # True dead-zone: m = 1, b_r(t) = 0.5 + sin t, b_l(t) = 0.5 - sin t (the band moves and
     # stays 1 wide, b_r < 0 for part of the period). b_p = b_r, b_n = -b_l = -0.5 + sin t.
@@ -55,6 +56,7 @@ controller:
     model: delay_example_2       # nominal model: fixes the order n = 3 the gains must have
     regulated_joint: 0           # x1
     command_timeout_s: 0.5
+    realtime_priority: 50      # executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
     deadzone.m_p: 1.0            # m_min
     deadzone.b_p: 1.5            # b_r_max = sup(0.5 + sin t), the paper's bar b_r = 1.5
     deadzone.m_n: 1.0            # m_min

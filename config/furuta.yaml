@@ -18,6 +18,7 @@ plant:
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
     wait_for_commander: true   # realtime: tick only once a controller is connected
     min_subscribers: 1        # dz-run sets 2 when it records (controller + recorder)
+    realtime_priority: 50      # realtime executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
     # True dead-zone of the amplifier (not in the paper). v stays a voltage: an amplifier gain of
     # about 5 N m/V maps the +-10 V DAC to +-50 N m, covering the printed gains' largest demand
     # (PD: K_p * 0.1 rad = 40 N m at t = 0, i.e. v = -9 V), so the rig's DAC limits are kept and
@@ -69,6 +70,7 @@ controller:
     model: furuta           # nominal model for n_hat_1 = n_1 (Lemma 2), exact parameters
     regulated_joint: 1           # the pendulum angle x12 (arm (rad), pendulum (rad))
     command_timeout_s: 0.5
+    realtime_priority: 50      # executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
     # Dead-zone estimates of the inverse: exact, as the paper assumes ("defined as in (2)").
     deadzone.m_p: 5.0            # N m/V
     deadzone.b_p: 0.1            # V

@@ -12,6 +12,7 @@ plant:
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
     wait_for_commander: true   # realtime: tick only once a controller is connected
     min_subscribers: 1        # dz-run sets 2 when it records (controller + recorder)
+    realtime_priority: 50      # realtime executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
     # True dead-zone of the amplifier input: paper 002 section 4.2 identified values.
     deadzone.m_p: 36.65          # N m/V
     deadzone.b_p: 0.082          # V
@@ -62,6 +63,7 @@ controller:
     model: pmsm
     regulated_joint: 0
     command_timeout_s: 0.5
+    realtime_priority: 50      # executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
     # Inverse estimates = the identified values (paper 002 section 4.2), equal to the plant truth.
     deadzone.m_p: 36.65          # N m/V
     deadzone.b_p: 0.082          # V

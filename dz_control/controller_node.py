@@ -36,6 +36,7 @@ from dz_control.inverse import DeadZoneEstimate
 from dz_control.loop import DirectSpinner, hot_subscriptions
 from dz_plant.config import resolve
 from dz_plant.errors import ParameterError
+from dz_plant.rt import set_realtime_priority
 from dz_plant.plant_node import STATE_QOS
 from dz_plant.ros_params import (declare_schema, overrides_from_mapping, stamp_to_ns,
                                  undeclared_overrides)
@@ -191,6 +192,10 @@ def main(args: list[str] | None = None) -> int:
         print(f'controller: invalid parameter: {err}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    priority = int(node._values['realtime_priority'])
+    if priority > 0:
+        why = set_realtime_priority(priority)
+        node.get_logger().info(why or f'SCHED_FIFO priority {priority}')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     # Take joint states directly (the executor's per-callback wait-set rebuild costs more than

@@ -68,6 +68,9 @@ def _top_level_specs() -> dict[str, ParamSpec]:
         'wait_for_commander': ParamSpec(
             True, 'realtime: start ticking only once a drive/command publisher and a '
             'joint_states subscriber are connected (lockstep always waits)'),
+        'realtime_priority': ParamSpec(
+            0, 'realtime executable: SCHED_FIFO priority of the process (0 = normal '
+            'scheduling; needs root or CAP_SYS_NICE)', 0, 99),
         'min_subscribers': ParamSpec(
             1, 'start only once joint_states has this many subscribers (e.g. controller + '
             'recorder = 2, so a bag holds state 0)', 1, 64),
@@ -105,6 +108,7 @@ class PlantConfig:
     duration_s: float
     wait_for_commander: bool
     min_subscribers: int
+    realtime_priority: int
 
 
 def _typed(name: str, value: Any, default: Any) -> Any:
@@ -173,7 +177,8 @@ def plant_config(values: Mapping[str, Any]) -> tuple[PlantConfig, dict[str, Any]
                       joint_prefix=resolved['joint_prefix'],
                       duration_s=resolved['duration_s'],
                       wait_for_commander=resolved['wait_for_commander'],
-                      min_subscribers=resolved['min_subscribers'])
+                      min_subscribers=resolved['min_subscribers'],
+                      realtime_priority=resolved['realtime_priority'])
     return cfg, resolved
 
 

@@ -46,6 +46,7 @@ from std_srvs.srv import SetBool, Trigger
 from dz_plant.config import build_plant, plant_defaults
 from dz_plant.deadzone import DeadZone
 from dz_plant.errors import CommandError, ParameterError
+from dz_plant.rt import set_realtime_priority
 from dz_plant.ros_params import (declare_schema, ns_to_stamp, overrides_from_mapping,
                                  stamp_to_ns, undeclared_overrides)
 
@@ -497,6 +498,9 @@ def main(args: list[str] | None = None) -> int:
         print(f'plant: invalid parameter: {err}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    if node.config.clock_mode == 'realtime' and node.config.realtime_priority > 0:
+        why = set_realtime_priority(node.config.realtime_priority)
+        node.get_logger().info(why or f'SCHED_FIFO priority {node.config.realtime_priority}')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
