@@ -54,7 +54,10 @@ def test_smooth_inverse_at_zero_is_zero(k_dz: float) -> None:
     assert float(smooth_inverse(0.0, M_P, B_P, M_N, B_N, k_dz)) == 0.0
 
 
-@given(u=st.floats(-1e3, 1e3).filter(lambda x: x != 0.0), k_dz=st.floats(1e-2, 1e6))
+# Subnormal demands are excluded: (2 b_p/pi) atan(k u) + u/m_p underflows to 0 V for
+# |u| near 5e-324 N m (a voltage 20 orders of magnitude below one DAC step), not a sign error.
+@given(u=st.floats(-1e3, 1e3, allow_subnormal=False).filter(lambda x: x != 0.0),
+       k_dz=st.floats(1e-2, 1e6))
 def test_smooth_inverse_keeps_the_sign_of_u(u: float, k_dz: float) -> None:
     # The erratum: with the printed 2 b_n / pi a small negative u gives a positive voltage.
     assert np.sign(smooth_inverse(u, M_P, B_P, M_N, B_N, k_dz)) == np.sign(u)
