@@ -69,6 +69,7 @@ controller:
     regulated_joint: 1           # the pendulum angle x12 (cart (m), pendulum (rad))
     command_timeout_s: 0.5
     realtime_priority: 50      # executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
+    busy_poll_s: 0.002        # executable: poll between 2 kHz states (one core) for latency
     # Dead-zone estimates of the inverse: exact, as the paper assumes ("defined as in (2)").
     deadzone.m_p: 5.0            # N/V
     deadzone.b_p: 0.1            # V

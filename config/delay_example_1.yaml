@@ -55,6 +55,7 @@ controller:
     regulated_joint: 0           # x1
     command_timeout_s: 0.5
     realtime_priority: 50      # executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
+    busy_poll_s: 0.002        # executable: poll between 2 kHz states (one core) for latency
     deadzone.m_p: 1.0            # m_min (m_r = m_l = 1, constant)
     deadzone.b_p: 0.5            # b_r_max = sup(0.4 + 0.1 sin t), the paper's bar b_r = 0.5
     deadzone.m_n: 1.0            # m_min

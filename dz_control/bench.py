@@ -57,8 +57,14 @@ def _rss_mb(pid: int) -> float:
     return int(Path(f'/proc/{pid}/statm').read_text().split()[1]) * _PAGE / 1e6
 
 
+#: ``--set NODE.PARAM=VALUE`` overrides applied to every benchmarked run.
+_OVERRIDES: list[tuple[str, str, Any]] = []
+
+
 def _pmsm_c4(duration_s: float, clock_mode: str) -> dict[str, dict[str, Any]]:
     sections = load_scenario('pmsm')
+    for node, name, value in _OVERRIDES:
+        sections.setdefault(node, {})[name] = value
     sections['controller'].update(controller='afrc', inverse='smooth')
     sections['plant'].update(clock_mode=clock_mode, duration_s=duration_s)
     sections['run']['duration_s'] = duration_s
@@ -153,11 +159,50 @@ def _collect(runs: list[dict[str, float]]) -> dict[str, Any]:
     return {k: spread([r[k] for r in runs]) for k in keys}
 
 
+def platform_lateness(seconds: float = 4.0, priority: int = 0) -> dict[str, float]:
+    """Baseline without ROS or physics: a bare 2 kHz Python sleep loop's tick lateness.
+
+    The same wait as the plant's tick thread (sleep to 150 us before the deadline, then yield),
+    so the realtime figures can be read against what this host gives any 2 kHz loop: where
+    this baseline is already late, no design of the nodes can be on time.
+    """
+    import threading
+    result: dict[str, float] = {}
+
+    def loop() -> None:
+        if priority:
+            from dz_plant.rt import set_realtime_priority
+            set_realtime_priority(priority)
+        period, start = 500_000, time.monotonic_ns()
+        late = []
+        for k in range(1, int(seconds * 2000)):
+            deadline = start + k * period
+            now = time.monotonic_ns()
+            if deadline - now > 150_000:
+                time.sleep((deadline - now - 150_000) / 1e9)
+            while (now := time.monotonic_ns()) < deadline:
+                time.sleep(0)
+            late.append(now - deadline)
+        a = np.array(late) / 1e3
+        result.update(p50_us=float(np.percentile(a, 50)), p99_us=float(np.percentile(a, 99)),
+                      max_us=float(a.max()), over_1ms_ratio=float(np.mean(a > 1000.0)))
+
+    t = threading.Thread(target=loop)  # a thread, so a FIFO priority stays with it
+    t.start()
+    t.join()
+    return result
+
+
 def bench_realtime(duration_s: float = 30.0, repeats: int = 3) -> dict[str, Any]:
     """Realtime figures (see the module docstring), median and spread over ``repeats``."""
+    baseline = []
     with tempfile.TemporaryDirectory(prefix='dz-bench-') as tmp:
-        runs = [_realtime_once(duration_s, Path(tmp)) for _ in range(repeats)]
+        runs = []
+        for _ in range(repeats):
+            baseline.append(platform_lateness())
+            runs.append(_realtime_once(duration_s, Path(tmp)))
     out = _collect(runs)
+    out['platform_baseline'] = _collect(baseline)
     cpu = {n: out.pop(f'cpu_percent_{n}') for n in ('plant', 'controller')}
     out['cpu_percent'] = cpu
     rss = {n: out.pop(f'rss_growth_mb_{n}') for n in ('plant', 'controller')
@@ -330,7 +375,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--only', action='append',
                    choices=('realtime', 'lockstep', 'offline', 'recording'),
                    help='run only these sections (repeatable)')
+    p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                   help='override a parameter of the benchmarked runs (repeatable)')
     args = p.parse_args(argv)
+    import yaml
+    for item in args.set:
+        key, _, raw = item.partition('=')
+        node, _, name = key.partition('.')
+        _OVERRIDES.append((node, name, yaml.safe_load(raw)))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     sections = args.only or ['offline', 'lockstep', 'recording', 'realtime']
     results: dict[str, Any] = {'machine': {'cpus': os.cpu_count(),

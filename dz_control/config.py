@@ -49,6 +49,9 @@ def controller_defaults(controller: str = 'afrc') -> dict[str, ParamSpec]:
             0.5, 'stop commanding when no joint state arrived for this long (s)', 0.0, 3600.0),
         'realtime_priority': ParamSpec(
             0, 'executable: SCHED_FIFO priority of the process (0 = normal scheduling)', 0, 99),
+        'busy_poll_s': ParamSpec(
+            0.002, 'executable: busy-poll joint_states this long after each state before '
+            'blocking (s); 0 = always block (least CPU, about 250 us more latency)', 0.0, 10.0),
         'deadzone.m_p': ParamSpec(est.m_p, 'estimated right slope m_p (N m/V)'),
         'deadzone.b_p': ParamSpec(est.b_p, 'estimated right breakpoint b_p (V)'),
         'deadzone.m_n': ParamSpec(est.m_n, 'estimated left slope m_n (N m/V)'),

@@ -153,7 +153,7 @@ class PlantNode(Node):
 
         self._lock = threading.RLock()  # guards the simulator against service callbacks
         self.rejected = 0          # malformed / non-finite / unknown-joint commands
-        self.stale = 0             # valid commands answering a step other than the current one
+        self.stale = 0             # valid commands not applied: wrong step, repeated, or older
         self.late_ticks = 0        # realtime ticks that started more than one period late
         self.missed_commands = 0   # realtime ticks with no fresh answer to the previous state
         self.overruns = 0          # realtime schedule re-anchored after a stall > 20 ms
@@ -271,9 +271,11 @@ class PlantNode(Node):
                 if self._done():
                     self._finish()
             return
-        # realtime: keep the newest valid command; older answers are counted and dropped.
+        # realtime: keep the newest valid command; older answers, repeated answers (duplicates)
+        # and answers to a state not published yet (it answers nothing, and holding it would
+        # make every later valid answer look old) are counted and dropped.
         with self._lock:
-            if step < self._command_step:
+            if step <= self._command_step or step > self.sim.step_index:
                 self.stale += 1
                 return
             self._voltage = v
