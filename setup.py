@@ -17,6 +17,7 @@ _EXECUTABLES = {
     'controller': 'dz_control.controller_node:main',
     'identify': 'dz_control.identify_node:main',
     'record': 'dz_control.record_node:main',
+    'fault_injector': 'dz_control.fault_injector:main',
 }
 _TOOLS = {
     'dz-run': 'dz_control.run:main',
