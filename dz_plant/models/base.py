@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from dz_plant.errors import ParameterError
 
-__all__ = ['PlantModel', 'JointKind', 'validate_params']
+__all__ = ['PlantModel', 'JointKind', 'stack_last', 'validate_params']
 
 #: Joint kinds decide the default encoder quantum: 'revolute' (rad), 'prismatic' (m) or
 #: 'state' (an abstract state of paper 001, not quantized).
@@ -50,6 +50,20 @@ def validate_params(params: Any, prefix: str = 'physics') -> None:
                 raise ParameterError(f'{name} must be >= {lo}, got {value}')
         if hi is not None and value > hi:
             raise ParameterError(f'{name} must be <= {hi}, got {value}')
+
+
+def stack_last(*parts: Any) -> NDArray[np.float64]:
+    """Stack broadcast parts along a new last axis: ``(...)`` parts give ``(..., len(parts))``.
+
+    The models' derivative assembly. Filling a preallocated array is several times cheaper than
+    ``np.stack(np.broadcast_arrays(...))`` for the one-run case (scalars), where it is called
+    four times per sample by RK4, and equal for batches.
+    """
+    shape = np.broadcast_shapes(*(np.shape(p) for p in parts))
+    out = np.empty(shape + (len(parts),))
+    for i, part in enumerate(parts):
+        out[..., i] = part
+    return out
 
 
 class PlantModel(ABC):

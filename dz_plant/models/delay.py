@@ -45,7 +45,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dz_plant.models.base import PlantModel
+from dz_plant.models.base import PlantModel, stack_last
 
 __all__ = ['DelayExample1', 'DelayExample1Params', 'DelayExample2', 'DelayExample2Params',
            'real_power']
@@ -141,7 +141,7 @@ class DelayExample1(PlantModel):
         d_eta = -eta + 0.5 * x1
         d_x1 = x2 + real_power(xd[..., 1], 5, 3)
         d_x2 = u + real_power(x2, 7, 5) + self.params.disturbance_amplitude * np.sin(t)
-        return np.stack(np.broadcast_arrays(d_eta, d_x1, d_x2), axis=-1)
+        return stack_last(d_eta, d_x1, d_x2)
 
     def default_initial_state(self) -> NDArray[np.float64]:
         """``eta(0) = 2, x1(0) = 0.5, x2(0) = -2`` (paper 001 section 4, example 1)."""
@@ -186,7 +186,7 @@ class DelayExample2(PlantModel):
         d_x1 = x2 + real_power(x1, 1, 3) * x2_tau_pow
         d_x2 = x3 - 5.0 * np.sin(x1) - x2 + np.sin(xd[..., 1])
         d_x3 = u + 10.0 * x2 - 5.0 * x3
-        return np.stack(np.broadcast_arrays(d_eta, d_x1, d_x2, d_x3), axis=-1)
+        return stack_last(d_eta, d_x1, d_x2, d_x3)
 
     def default_initial_state(self) -> NDArray[np.float64]:
         """``eta(0) = 1, x1(0) = 0.5, x2(0) = -0.5, x3(0) = 0`` (paper 001, example 2)."""

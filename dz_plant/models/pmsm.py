@@ -26,7 +26,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from dz_plant.models.base import PlantModel
+from dz_plant.models.base import PlantModel, stack_last
 
 __all__ = ['PMSMParams', 'PMSM', 'pmsm_dynamics', 'pmsm_unstructured_torque']
 
@@ -82,7 +82,7 @@ def pmsm_dynamics(t: float, x: NDArray[np.float64], u: NDArray[np.float64] | flo
     theta = x[..., 0]
     omega = x[..., 1]
     accel = (u - p.damping * omega + pmsm_unstructured_torque(t, theta, omega, p)) / p.inertia
-    return np.stack(np.broadcast_arrays(omega, accel), axis=-1)
+    return stack_last(omega, accel)
 
 
 class PMSM(PlantModel):
