@@ -189,6 +189,7 @@ class Recorder(Node):
         self._subs: dict[str, Any] = {}
         self._pending: list[str] = []
         self._closed = False
+        self.error: str | None = None  # set when the bag could not be written (disk full...)
         self._report: dict[str, Any] | None = None
         for entry in p['topics']:
             name, _, msgtype = entry.partition(':')
@@ -331,9 +332,21 @@ class Recorder(Node):
             if stats._stamped and len(data) >= 12:
                 self._check_stamp(stats, data)
             stats.received += 1
-            self.bag.write(stats._topic_id, log_time, data,
-                           publish_time=info.get('source_timestamp') or log_time,
-                           sequence=seq)
+            try:
+                self.bag.write(stats._topic_id, log_time, data,
+                               publish_time=info.get('source_timestamp') or log_time,
+                               sequence=seq)
+            except OSError as err:
+                stats.received -= 1
+                raise self._write_failed(err) from None
+
+    def _write_failed(self, err: OSError) -> BagError:
+        """Stop recording after a failed write (disk full, I/O error): say so, loudly, once."""
+        self._closed = True
+        self.error = (f'cannot write the bag {self.bag_path}: {err}; recording stopped, the bag '
+                      'keeps the messages up to its last complete chunk (BagReader recovers them)')
+        self.get_logger().error(self.error)
+        return BagError(self.error)
 
     @staticmethod
     def _check_stamp(stats: TopicStats, data: bytes) -> None:
@@ -358,7 +371,10 @@ class Recorder(Node):
     def _on_flush_timer(self) -> None:
         with self._lock:
             if not self._closed:
-                self.bag.flush_if_stale(time.time_ns())
+                try:
+                    self.bag.flush_if_stale(time.time_ns())
+                except OSError as err:
+                    raise self._write_failed(err) from None
 
     # -- run control -----------------------------------------------------------------------
     def matched(self) -> dict[str, int]:
@@ -398,8 +414,12 @@ class Recorder(Node):
             :meth:`report` as written to ``metadata.yaml`` custom_data ``dz_servo.recorder``.
         """
         with self._lock:
-            if self._closed:
-                assert self._report is not None
+            if self._closed and self._report is not None:
+                return self._report
+            if self.error is not None:
+                # Closing would write the summary onto the same full or failed disk: leave the
+                # file as the failed write left it (readable up to its last chunk), report.
+                self._report = {**self.report(), 'error': self.error}
                 return self._report
             self._closed = True
             for stats in self.stats.values():
@@ -434,7 +454,7 @@ def main(args: list[str] | None = None) -> int:
     """Executable ``record`` / ``dz-record``: record until SIGINT/SIGTERM or ``duration_s``.
 
     Returns:
-        0 on a clean close, 2 on invalid parameters.
+        0 on a clean close, 1 when the bag could not be written, 2 on invalid parameters.
     """
     rclpy.init(args=args)
     try:
@@ -454,12 +474,14 @@ def main(args: list[str] | None = None) -> int:
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except BagError as err:
+        print(f'record: {err}', file=sys.stderr)
     finally:
         # rclpy's SIGINT/SIGTERM handlers shut the context down; the bag is closed regardless.
         node.close()
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 1 if node.error else 0
 
 
 if __name__ == '__main__':
