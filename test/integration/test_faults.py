@@ -98,7 +98,8 @@ class Proc:
         return self.popen.returncode
 
     def text(self) -> str:
-        self._out.flush()
+        if not self._out.closed:
+            self._out.flush()
         return self.log.read_text(errors='replace')
 
     def log_times(self, pattern: str) -> list[float]:
@@ -713,8 +714,9 @@ def test_disk_full_ends_the_run_with_a_clear_error(tmp_path):
                                '60', '--out', str(out)], env=env(), cwd=ROOT,
                               capture_output=True, text=True, timeout=100)
         assert proc.returncode == 1, (proc.stdout[-2000:], proc.stderr[-2000:])
-        assert 'No space left on device' in proc.stderr, proc.stderr[-2000:]
-        assert str(out) in proc.stderr, proc.stderr[-2000:]
+        last = proc.stderr.strip().splitlines()[-1]
+        assert last.startswith(f'dz-run: BagError: cannot write the bag {out}: '), last
+        assert 'No space left on device' in last and 'recording stopped' in last, last
         assert 'Traceback' not in proc.stderr, proc.stderr[-3000:]
         reader = BagReader(out)
         messages = reader.read_all()
@@ -726,6 +728,39 @@ def test_disk_full_ends_the_run_with_a_clear_error(tmp_path):
               f'readable: {reader.report.problems}')
     finally:
         _umount(mnt)
+
+
+@pytest.mark.timeout(60)
+def test_disk_full_stops_the_recorder_executable_with_exit_1(context, tmp_path):
+    mnt = tmp_path / 'small'
+    _mount_tmpfs(mnt, 'size=1m')
+    rec = Proc('dz_control.record_node', tmp_path / 'rec.log', None, (
+        '-p', f'output_dir:={mnt}', '-p', 'bag_name:=full', '-p', 'topics:=[joint_states]',
+        '-p', 'compression:=none', '-p', 'chunk_interval_s:=0.05'))
+    node = Node('full_pub', context=context)
+    pub = node.create_publisher(JointState, 'joint_states', STATE_QOS)
+    try:
+        deadline = time.monotonic() + 20.0
+        while pub.get_subscription_count() == 0:
+            assert time.monotonic() < deadline and rec.popen.poll() is None, rec.text()
+            time.sleep(0.05)
+        msg = JointState()
+        msg.name, msg.position = ['motor'], [0.5] * 2000  # 16 kB a message: 1 MB in ~64
+        k = 0
+        while rec.popen.poll() is None and time.monotonic() < deadline + 20.0:
+            ns_to_stamp(k * PERIOD_NS, msg.header.stamp)
+            pub.publish(msg)
+            k += 1
+            time.sleep(0.002)
+        code = rec.stop()
+    finally:
+        node.destroy_node()
+        rec.stop()
+        _umount(mnt)
+    # The recorder stops by itself (the run does not go on with a dead recording), exit 1.
+    assert code == 1, rec.text()[-2000:]
+    assert f'record: cannot write the bag {mnt / "full"}: [Errno 28] No space left on device' \
+        in rec.text(), rec.text()[-2000:]
 
 
 @pytest.mark.timeout(60)
