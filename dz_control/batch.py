@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
-import json
 import math
 import sys
 import time
@@ -50,7 +49,7 @@ from dz_control.config import build_control_law
 from dz_control.controllers import MeasuredState
 from dz_control.inverse import DeadZoneEstimate, apply_inverse
 from dz_control.metrics import RunningSummary
-from dz_control.scenario import load_scenario
+from dz_control.scenario import apply_overrides, load_scenario
 from dz_plant.config import build_plant
 from dz_plant.deadzone import DeadZone, deadzone_output
 from dz_plant.errors import ParameterError
@@ -284,7 +283,6 @@ def _run(rate_hz: float, sim: Any, model: Any, deadzone: DeadZone, law: Any, ctr
     k_samples = int(round(duration_s * rate_hz))
     dac = sim.dac
     quantum = sim._quantum  # the plant's encoder quanta per joint, shape (n_joints,)
-    actuated = model.actuated_joint
     regulated = law.regulated_joint
     varying = _time_varying(deadzone)
     if varying:
@@ -623,24 +621,12 @@ def main_sweep(argv: Sequence[str] | None = None) -> int:
     given, ``--deadzone-error 0.2`` is used (the estimates +-20 %). Returns the exit code
     (0, or 2 for invalid parameters, reported on stderr).
     """
-    import yaml
-
-    from dz_control.run import select_controller, write_json_atomic
+    from dz_control.run import write_json_atomic
     args = _sweep_parser().parse_args(argv)
     try:
         sections = {k: dict(v) for k, v in load_scenario(args.scenario).items()}
-        ctrl = sections.setdefault('controller', {})
-        if args.controller is not None:
-            select_controller(ctrl, args.controller)
-        if args.inverse is not None:
-            ctrl['inverse'] = args.inverse
-        for item in args.set or []:
-            key, sep, raw = item.partition('=')
-            node, dot, name = key.partition('.')
-            if not sep or not dot or node not in ('plant', 'controller', 'run'):
-                raise ParameterError(f'--set expects NODE.PARAM=VALUE with NODE '
-                                     f'plant|controller|run, got {item!r}')
-            sections.setdefault(node, {})[name] = yaml.safe_load(raw)
+        apply_overrides(sections, controller=args.controller, inverse=args.inverse,
+                        sets=args.set or [])
         dists: dict[str, Distribution] = {}
         for preset, keys in PRESETS.items():
             frac = getattr(args, preset)

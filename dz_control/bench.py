@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from dz_control.run import _write_params_file, run_scenario, write_json_atomic
-from dz_control.scenario import load_scenario
+from dz_control.scenario import apply_overrides, load_scenario
 
 __all__ = ['bench_lockstep', 'bench_realtime', 'bench_recording', 'main', 'spread']
 
@@ -58,13 +58,12 @@ def _rss_mb(pid: int) -> float:
 
 
 #: ``--set NODE.PARAM=VALUE`` overrides applied to every benchmarked run.
-_OVERRIDES: list[tuple[str, str, Any]] = []
+_OVERRIDES: list[str] = []
 
 
 def _pmsm_c4(duration_s: float, clock_mode: str) -> dict[str, dict[str, Any]]:
     sections = load_scenario('pmsm')
-    for node, name, value in _OVERRIDES:
-        sections.setdefault(node, {})[name] = value
+    apply_overrides(sections, sets=_OVERRIDES)
     sections['controller'].update(controller='afrc', inverse='smooth')
     sections['plant'].update(clock_mode=clock_mode, duration_s=duration_s)
     sections['run']['duration_s'] = duration_s
@@ -378,11 +377,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                    help='override a parameter of the benchmarked runs (repeatable)')
     args = p.parse_args(argv)
-    import yaml
-    for item in args.set:
-        key, _, raw = item.partition('=')
-        node, _, name = key.partition('.')
-        _OVERRIDES.append((node, name, yaml.safe_load(raw)))
+    _OVERRIDES.extend(args.set)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     sections = args.only or ['offline', 'lockstep', 'recording', 'realtime']
     results: dict[str, Any] = {'machine': {'cpus': os.cpu_count(),

@@ -30,7 +30,8 @@ from typing import Any
 from dz_control.errors import DzControlError, RunError
 from dz_control.loop import DirectSpinner, hot_subscriptions
 from dz_control.metrics import summarize
-from dz_control.scenario import load_scenario, scenario_path
+from dz_control.scenario import (apply_overrides, load_scenario, scenario_path,
+                                 select_controller)
 from dz_plant.errors import ParameterError
 
 __all__ = ['RunResult', 'main', 'run_scenario', 'select_controller', 'write_json_atomic']
@@ -76,42 +77,13 @@ def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
         raise
 
 
-def select_controller(ctrl: dict[str, Any], name: str) -> None:
-    """Switch a controller section to ``name``.
-
-    The file's ``gains.*`` belong to the file's controller. When the new controller has another
-    gain set (PDDZ -> PD) they are dropped, so it runs with its own printed gains unless
-    ``--set`` gives others; when it shares the gain set (AFRC -> ARC, the paper's "same
-    parameters where they have the same meaning") they are kept.
-    """
-    from dz_control.controllers import controller_class
-    old = ctrl.get('controller', 'afrc')
-    if old != name and controller_class(old).params_type is not controller_class(name).params_type:
-        for key in [k for k in ctrl if k.startswith('gains.')]:
-            del ctrl[key]
-    ctrl['controller'] = name
-
-
 def _apply_overrides(sections: dict[str, dict[str, Any]], args: argparse.Namespace) -> None:
     plant = sections.setdefault('plant', {})
-    ctrl = sections.setdefault('controller', {})
     run = sections.setdefault('run', {})
     if args.duration is not None:
         run['duration_s'] = args.duration
-    if args.clock_mode is not None:
-        plant['clock_mode'] = args.clock_mode
-    if args.controller is not None:
-        select_controller(ctrl, args.controller)
-    if args.inverse is not None:
-        ctrl['inverse'] = args.inverse
-    for item in args.set or []:
-        key, sep, raw = item.partition('=')
-        node, dot, name = key.partition('.')
-        if not sep or not dot or node not in ('plant', 'controller', 'run'):
-            raise ParameterError(f'--set expects NODE.PARAM=VALUE with NODE plant|controller|run, '
-                                 f'got {item!r}')
-        import yaml
-        sections.setdefault(node, {})[name] = yaml.safe_load(raw)
+    apply_overrides(sections, controller=args.controller, inverse=args.inverse,
+                    clock_mode=args.clock_mode, sets=args.set or [])
     duration = run.get('duration_s', 10.0)
     if not isinstance(duration, (int, float)) or not (math.isfinite(duration) and duration > 0):
         raise ParameterError(f'run.duration_s must be > 0, got {duration!r}')

@@ -12,7 +12,7 @@ the same ordering: measure state ``k``, compute the command, hold it over ``[t_k
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,7 +25,8 @@ from dz_control.config import build_control_law
 from dz_plant.config import build_plant
 from dz_plant.errors import ParameterError
 
-__all__ = ['SCENARIOS', 'Trace', 'config_dir', 'load_scenario', 'scenario_path', 'simulate']
+__all__ = ['SCENARIOS', 'Trace', 'apply_overrides', 'config_dir', 'load_scenario', 'scenario_path',
+           'select_controller', 'simulate']
 
 #: Scenario names shipped in ``config/``.
 SCENARIOS = ('pmsm', 'cart_pendulum', 'furuta', 'delay_example_1', 'delay_example_2')
@@ -91,6 +92,61 @@ def flatten(params: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
         else:
             out[name] = value
     return out
+
+
+def select_controller(ctrl: dict[str, Any], name: str) -> None:
+    """Switch a controller section to ``name``.
+
+    The file's ``gains.*`` belong to the file's controller. When the new controller has another
+    gain set (PDDZ -> PD) they are dropped, so it runs with its own printed gains unless an
+    override gives others; when it shares the gain set (AFRC -> ARC, the paper's "same
+    parameters where they have the same meaning") they are kept.
+    """
+    from dz_control.controllers import controller_class
+    old = ctrl.get('controller', 'afrc')
+    if old != name and controller_class(old).params_type is not controller_class(name).params_type:
+        for key in [k for k in ctrl if k.startswith('gains.')]:
+            del ctrl[key]
+    ctrl['controller'] = name
+
+
+#: Sections ``--set NODE.PARAM=VALUE`` may address.
+OVERRIDE_NODES = ('plant', 'controller', 'run', 'identify')
+
+
+def apply_overrides(sections: dict[str, dict[str, Any]], *, controller: str | None = None,
+                    inverse: str | None = None, clock_mode: str | None = None,
+                    sets: Sequence[str] = ()) -> None:
+    """Apply the command-line overrides shared by ``dz-run``, ``dz-run sweep`` and ``dz-bench``.
+
+    Args:
+        sections: Scenario sections, modified in place.
+        controller: Switch controllers (see :func:`select_controller`).
+        inverse: Inverse kind for the controller.
+        clock_mode: The plant's clock mode.
+        sets: ``NODE.PARAM=VALUE`` items; the value is parsed as YAML (``1e-3``, ``[1, 2]``,
+            ``true``).
+
+    Raises:
+        ParameterError: for a malformed item or an unknown section.
+    """
+    if controller is not None:
+        select_controller(sections.setdefault('controller', {}), controller)
+    if inverse is not None:
+        sections.setdefault('controller', {})['inverse'] = inverse
+    if clock_mode is not None:
+        sections.setdefault('plant', {})['clock_mode'] = clock_mode
+    for item in sets:
+        key, sep, raw = item.partition('=')
+        node, dot, name = key.partition('.')
+        if not sep or not dot or node not in OVERRIDE_NODES:
+            raise ParameterError(f'--set expects NODE.PARAM=VALUE with NODE one of '
+                                 f'{"|".join(OVERRIDE_NODES)}, got {item!r}')
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError as err:
+            raise ParameterError(f'--set {key}: cannot parse {raw!r}: {err}') from None
+        sections.setdefault(node, {})[name] = value
 
 
 @dataclass
