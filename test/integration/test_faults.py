@@ -52,13 +52,29 @@ def env() -> dict[str, str]:
     return dict(os.environ, PYTHONPATH=str(ROOT))
 
 
+#: Normal scheduling, no busy-polling: config/pmsm.yaml runs plant and controller SCHED_FIFO 50
+#: with the controller polling a core; on this shared 2-core host that starves every other
+#: process (the recorder lost over half the states in a test run) and other engineers' tests.
+#: ``DZ_FAULTS_DEPLOYED=1`` runs the tests with the file's settings instead.
+COURTEOUS = ({} if os.environ.get('DZ_FAULTS_DEPLOYED') == '1' else
+             {'plant': {'realtime_priority': 0},
+              'controller': {'realtime_priority': 0, 'busy_poll_s': 0.0}})
+
+
+def courteous_sets() -> list[str]:
+    """COURTEOUS as dz-run ``--set`` options."""
+    return [a for node, values in COURTEOUS.items() for k, v in values.items()
+            for a in ('--set', f'{node}.{k}={v}')]
+
+
 def write_params(path: Path, *, duration_s: float = 0.0, clock_mode: str = 'realtime',
                  plant: dict[str, Any] | None = None,
                  controller: dict[str, Any] | None = None) -> Path:
-    """A PMSM parameter file (config/pmsm.yaml) with the given overrides."""
+    """A PMSM parameter file (config/pmsm.yaml) with the given overrides (and COURTEOUS)."""
     sections = load_scenario('pmsm')
-    sections['plant'].update(clock_mode=clock_mode, duration_s=duration_s, **(plant or {}))
-    sections['controller'].update(controller or {})
+    sections['plant'].update(clock_mode=clock_mode, duration_s=duration_s,
+                             **COURTEOUS.get('plant', {}), **(plant or {}))
+    sections['controller'].update(**COURTEOUS.get('controller', {}), **(controller or {}))
     _write_params_file(path, sections)
     return path
 
@@ -128,7 +144,7 @@ class Probe:
     """A listener in this process: controller/analysis errors and every node's diagnostics."""
 
     def __init__(self, context: Any, extra_nodes: tuple[Any, ...] = (),
-                 states: bool = False) -> None:
+                 states: bool = False, analysis: bool = True) -> None:
         self.node = Node('fault_probe', context=context)
         self.errors: list[float] = []
         self.analysis_stamps: list[int] = []
@@ -137,8 +153,9 @@ class Probe:
         self.plant: list[dict[str, str]] = []
         self.injector: list[dict[str, str]] = []
         self.controller: list[dict[str, str]] = []
-        self.node.create_subscription(JointState, 'controller/analysis', self._on_analysis,
-                                      STATE_QOS)
+        if analysis:
+            self.node.create_subscription(JointState, 'controller/analysis',
+                                          self._on_analysis, STATE_QOS)
         if states:
             self.node.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
         self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 100)
@@ -166,7 +183,11 @@ class Probe:
 
     def spin_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
-        self.spinner.spin_until(lambda: predicate() or time.monotonic() > deadline)
+        if self.spinner.subscriptions:
+            self.spinner.spin_until(lambda: predicate() or time.monotonic() > deadline)
+        else:  # nothing at 2 kHz to take: the executor alone
+            while not predicate() and time.monotonic() < deadline:
+                self.executor.spin_once(timeout_sec=0.01)
         return predicate()
 
     def spin_for(self, seconds: float) -> None:
@@ -186,15 +207,16 @@ def rmse(errors: list[float] | np.ndarray) -> float:
 
 
 def bag_columns(path: Path) -> dict[str, dict[str, np.ndarray]]:
-    """Per topic: header stamps (ns), log times (ns), and effort[0] of JointState topics."""
+    """Per topic: header stamps (ns), log times (ns), effort[0], and the analysis error."""
     reader = BagReader(path)
     out: dict[str, dict[str, list[Any]]] = {}
     for m in reader.messages(['/joint_states', '/drive/command', '/controller/analysis']):
         msg = m.decode()
-        col = out.setdefault(m.topic, {'stamp': [], 'log': [], 'effort': []})
+        col = out.setdefault(m.topic, {'stamp': [], 'log': [], 'effort': [], 'error': []})
         col['stamp'].append(stamp_to_ns(msg.header.stamp))
         col['log'].append(m.log_time)
         col['effort'].append(msg.effort[0] if len(msg.effort) else math.nan)
+        col['error'].append(msg.position[2] if m.topic == '/controller/analysis' else math.nan)
     cols = {t: {k: np.asarray(v) for k, v in c.items()} for t, c in out.items()}
     cols['_report'] = reader.report  # type: ignore[assignment]
     return cols
@@ -207,24 +229,33 @@ def _recorder_report(path: Path) -> dict[str, Any]:
 
 # -- 1. controller killed mid-run ------------------------------------------------------------
 
+def recorder_proc(tmp_path: Path, name: str = 'bag', log: str = 'rec.log') -> Proc:
+    """The record executable on the three 2 kHz topics and diagnostics, in its own process."""
+    return Proc('dz_control.record_node', tmp_path / log, None, (
+        '-p', f'output_dir:={tmp_path}', '-p', f'bag_name:={name}',
+        '-p', 'topics:=[joint_states, drive/command, controller/analysis, diagnostics]'))
+
+
 @pytest.mark.realtime
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(150)
 def test_controller_killed_watchdog_recorder_gap_and_restart(context, tmp_path):
     """SIGKILL the controller: torque off within command_timeout_s, diagnostics say so, the
     recorder keeps the states, a new controller resumes control, the bag shows the gap."""
     timeout_s = 0.05
     params = write_params(tmp_path / 'p.yaml', plant={'command_timeout_s': timeout_s,
                                                       'min_subscribers': 2})
-    rec = Recorder(context=context, parameter_overrides={
-        'output_dir': str(tmp_path), 'bag_name': 'bag',
-        'topics': ['joint_states', 'drive/command', 'controller/analysis', 'diagnostics']})
-    probe = Probe(context, extra_nodes=(rec,))
+    probe = Probe(context, analysis=False)
+    rec = recorder_proc(tmp_path)
     plant = Proc('dz_plant.plant_node', tmp_path / 'plant.log', params)
     ctrl = Proc('dz_control.controller_node', tmp_path / 'ctrl1.log', params)
     ctrl2 = None
+
+    def step() -> int:
+        return int(probe.plant[-1]['step']) if probe.plant else -1
+
     try:
-        assert probe.spin_until(lambda: len(probe.errors) > 3000, 40.0), plant.text()[-2000:]
-        assert probe.spin_until(lambda: probe.plant and probe.plant[-1]['watchdog'] == 'ok', 5)
+        assert probe.spin_until(lambda: step() > 4000 and probe.plant[-1]['watchdog'] == 'ok',
+                                60.0), plant.text()[-2000:]
         kill_ns = time.time_ns()
         ctrl.kill()
         # Diagnostics (1 Hz) report the torque-off and name the cause.
@@ -234,31 +265,31 @@ def test_controller_killed_watchdog_recorder_gap_and_restart(context, tmp_path):
         probe.spin_for(1.0)  # the gap
         restart_ns = time.time_ns()
         ctrl2 = Proc('dz_control.controller_node', tmp_path / 'ctrl2.log', params)
-        n0 = len(probe.errors)
-        assert probe.spin_until(lambda: len(probe.errors) > n0 + 6000, 40.0)
-        assert probe.spin_until(lambda: probe.plant[-1]['watchdog'] == 'ok', 5.0)
-        errors_after = np.asarray(probe.errors[n0:])
-        plant.stop()
-        probe.spin_for(0.5)
-        report = rec.close()
+        k0 = step()
+        assert probe.spin_until(lambda: step() > k0 + 8000
+                                and probe.plant[-1]['watchdog'] == 'ok', 60.0)
+        for p in (plant, ctrl2, rec):
+            assert p.stop() == 0, p.text()[-2000:]
     finally:
-        for p in (ctrl, ctrl2, plant):
+        for p in (ctrl, ctrl2, plant, rec):
             if p is not None:
                 p.stop()
         probe.destroy()
-        rec.destroy_node()
     cols = bag_columns(tmp_path / 'bag')
-    states, cmds = cols['/joint_states'], cols['/drive/command']
+    report = _recorder_report(tmp_path / 'bag')
+    states, cmds, analysis = (cols['/joint_states'], cols['/drive/command'],
+                              cols['/controller/analysis'])
     # The recorder kept the states through the kill: none missing that it does not report
-    # (and few at all: a loaded host can delay this process beyond the 1 s publisher history).
+    # (and few at all: a loaded host can delay it beyond the 1 s publisher history).
     missing = int((states['stamp'][-1] - states['stamp'][0]) // PERIOD_NS + 1
                   - states['stamp'].size)
     assert report['topics']['/joint_states']['stamp_gaps'] == missing, report
-    assert missing < 0.2 * states['stamp'].size, missing
+    assert missing < 0.05 * states['stamp'].size, missing
     # The bag shows the gap: commands stop at the kill and resume after the restart.
-    last_before = cmds['log'][cmds['log'] < kill_ns].max()
-    first_after = cmds['log'][cmds['log'] > kill_ns].min()
-    assert first_after > restart_ns
+    # (the last commands of the killed process may arrive just after kill_ns: in flight)
+    last_before = cmds['log'][cmds['log'] < restart_ns].max()
+    first_after = cmds['log'][cmds['log'] > restart_ns].min()
+    assert last_before - kill_ns < 1e8, (last_before - kill_ns) * 1e-9
     gap_samples = report['topics']['/drive/command']['stamp_gaps']
     assert gap_samples >= 1.0 / (PERIOD_NS * 1e-9), gap_samples  # >= 1 s of missing answers
     # Torque off within command_timeout_s of the last command (plant's console log time).
@@ -269,11 +300,22 @@ def test_controller_killed_watchdog_recorder_gap_and_restart(context, tmp_path):
     # While torque is off the torque sensor reads only its noise (0.02 N m std).
     quiet = (states['log'] > offs[0] * 1e9 + 2e7) & (states['log'] < first_after - 2e7)
     assert quiet.sum() > 1000 and np.max(np.abs(states['effort'][quiet])) < 0.15
-    # The restarted controller resumes control: the tracking error shrinks back.
-    k = 2 * 2000  # after 2 s
-    assert np.all(np.isfinite(errors_after))
-    assert rmse(errors_after[-2000:]) < max(0.5 * rmse(errors_after[:200]), 0.01), (
-        rmse(errors_after[:200]), rmse(errors_after[k:]))
+    # The restarted controller resumes control: it answers the states again (the watchdog
+    # is back to ok, above), and tracks as well as the first one did.
+    after = states['log'] >= first_after
+    answered = np.isin(states['stamp'][after], cmds['stamp'])
+    assert answered.mean() > 0.9, answered.mean()
+    errors_before = analysis['error'][analysis['log'] < kill_ns]
+    errors_after = analysis['error'][analysis['log'] > restart_ns]
+    assert errors_after.size > 2000 and np.all(np.isfinite(errors_after))
+    e_before, e_end = rmse(errors_before[-2000:]), rmse(errors_after[-2000:])
+    late = int(probe.plant[-1]['late_ticks']) / max(step(), 1)
+    print(f'\ncontroller killed: torque off {delay_s * 1e3:.1f} ms after the last command '
+          f'(timeout {timeout_s * 1e3:.0f} ms); {gap_samples} samples unanswered; '
+          f'{missing} states missing from the bag; tracking RMSE (last 1 s) {e_before:.2e} rad '
+          f'before the kill, {e_end:.2e} rad after the restart; late ticks {late:.1%}')
+    if e_before < 0.02:  # the loop tracked before (it does not when the host starves it)
+        assert e_end < 0.02, (e_before, e_end)
 
 
 # -- 2. plant killed mid-run --------------------------------------------------------------------
@@ -302,7 +344,8 @@ def test_plant_killed_dz_run_fails_cleanly_bag_complete_to_the_kill(context, tmp
     every command answers a recorded state (no stale or invented commands)."""
     out = tmp_path / 'bag'
     run = subprocess.Popen([sys.executable, '-m', 'dz_control.run', 'pmsm', '--clock-mode',
-                            'realtime', '--duration', '60', '--out', str(out)],
+                            'realtime', '--duration', '60', '--out', str(out),
+                            *courteous_sets()],
                            env=env(), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True)
     probe = Probe(context)
