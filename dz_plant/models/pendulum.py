@@ -114,13 +114,25 @@ class PendulumModel(PlantModel):
     def mass_matrix_gradient(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """``dM/dq``, shape ``(..., 2, 2, 2)``, element ``[..., i, k, j] = dM_kj/dq_i``."""
 
-    @abstractmethod
     def potential(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Gravitational potential energy ``V(q)`` (J), shape ``(...)``, zero at ``th = pi/2``."""
+        """``V = m g l cos th`` (J) of the pendulum on joint 1, shape ``(...)``, zero at
+        ``th = pi/2``; both models name its mass, length and ``g`` alike."""
+        p = self.params
+        return p.pendulum_mass * p.gravity * p.pendulum_length * np.cos(np.asarray(q)[..., 1])
 
-    @abstractmethod
     def gravity(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``G(q) = dV/dq``, shape ``(..., 2)`` (N or N m)."""
+        """``G(q) = dV/dq = [0, -m g l sin th]`` (N or N m), as printed, shape ``(..., 2)``."""
+        p = self.params
+        th = np.asarray(q, dtype=float)[..., 1]
+        g2 = -p.pendulum_mass * p.gravity * p.pendulum_length * np.sin(th)
+        out = np.zeros(np.shape(g2) + (2,))
+        out[..., 1] = g2
+        return out
+
+    def default_initial_state(self) -> NDArray[np.float64]:
+        """Joint 0 at rest at 0, pendulum at rest tilted 0.1 rad (where the paper's figures
+        start)."""
+        return np.array([0.0, 0.1, 0.0, 0.0])
 
     @property
     @abstractmethod
@@ -245,28 +257,10 @@ class CartPendulum(PendulumModel):
         out[..., 1, 1, 0] = d12
         return out
 
-    def potential(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``V = m g l cos th`` (J)."""
-        p = self.params
-        return p.pendulum_mass * p.gravity * p.pendulum_length * np.cos(np.asarray(q)[..., 1])
-
-    def gravity(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``G = [0, -m g l sin th]`` (N, N m), as printed."""
-        p = self.params
-        th = np.asarray(q, dtype=float)[..., 1]
-        g2 = -p.pendulum_mass * p.gravity * p.pendulum_length * np.sin(th)
-        out = np.zeros(np.shape(g2) + (2,))
-        out[..., 1] = g2
-        return out
-
     @property
     def damping(self) -> NDArray[np.float64]:
         """``[cart_damping, pendulum_damping]``."""
         return np.array([self.params.cart_damping, self.params.pendulum_damping])
-
-    def default_initial_state(self) -> NDArray[np.float64]:
-        """Cart at rest at 0, pendulum at rest tilted 0.1 rad (where the paper's figures start)."""
-        return np.array([0.0, 0.1, 0.0, 0.0])
 
 
 # -- Furuta pendulum ---------------------------------------------------------------------------
@@ -323,25 +317,7 @@ class Furuta(PendulumModel):
         out[..., 1, 1, 0] = d12
         return out
 
-    def potential(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``V = m1 g l1 cos th1`` (J)."""
-        p = self.params
-        return p.pendulum_mass * p.gravity * p.pendulum_length * np.cos(np.asarray(q)[..., 1])
-
-    def gravity(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``G = [0, -m1 g l1 sin th1]`` (N m), as printed."""
-        p = self.params
-        th = np.asarray(q, dtype=float)[..., 1]
-        g2 = -p.pendulum_mass * p.gravity * p.pendulum_length * np.sin(th)
-        out = np.zeros(np.shape(g2) + (2,))
-        out[..., 1] = g2
-        return out
-
     @property
     def damping(self) -> NDArray[np.float64]:
         """``[arm_damping, pendulum_damping]``."""
         return np.array([self.params.arm_damping, self.params.pendulum_damping])
-
-    def default_initial_state(self) -> NDArray[np.float64]:
-        """Arm at rest at 0, pendulum at rest tilted 0.1 rad (where the paper's figures start)."""
-        return np.array([0.0, 0.1, 0.0, 0.0])
