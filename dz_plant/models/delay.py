@@ -106,7 +106,16 @@ def _require_history(x_delayed: NDArray[np.float64] | None, name: str) -> NDArra
     return np.asarray(x_delayed, dtype=float)
 
 
-class DelayExample1(PlantModel):
+class _DelayModel(PlantModel):
+    """A paper 001 system: the delay ``tau`` is the ``delay_s`` physics parameter."""
+
+    @property
+    def delay_s(self) -> float:
+        """Delay ``tau`` (s)."""
+        return float(self.params.delay_s)
+
+
+class DelayExample1(_DelayModel):
     """Paper 001 example 1 (eq. 38): state ``[eta, x1, x2]``, ``tau = 0.2 s``."""
 
     name: ClassVar[str] = 'delay_example_1'
@@ -120,11 +129,6 @@ class DelayExample1(PlantModel):
     actuated_joint: ClassVar[int] = 1
     effort_unit: ClassVar[str] = '1'
     params: DelayExample1Params
-
-    @property
-    def delay_s(self) -> float:
-        """Delay ``tau`` (s)."""
-        return float(self.params.delay_s)
 
     def dynamics(self, t: float, x: NDArray[np.float64], u: NDArray[np.float64] | float,
                  x_delayed: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
@@ -148,7 +152,7 @@ class DelayExample1(PlantModel):
         return np.array([2.0, 0.5, -2.0])
 
 
-class DelayExample2(PlantModel):
+class DelayExample2(_DelayModel):
     """Paper 001 example 2 (eq. 40): state ``[eta, x1, x2, x3]``, ``tau = 0.5 s``."""
 
     name: ClassVar[str] = 'delay_example_2'
@@ -161,11 +165,6 @@ class DelayExample2(PlantModel):
     actuated_joint: ClassVar[int] = 2
     effort_unit: ClassVar[str] = '1'
     params: DelayExample2Params
-
-    @property
-    def delay_s(self) -> float:
-        """Delay ``tau`` (s)."""
-        return float(self.params.delay_s)
 
     def dynamics(self, t: float, x: NDArray[np.float64], u: NDArray[np.float64] | float,
                  x_delayed: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
