@@ -28,7 +28,6 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from dz_control.config import build_control_law, controller_defaults, controller_gains
@@ -38,8 +37,7 @@ from dz_plant.config import resolve
 from dz_plant.errors import ParameterError
 from dz_plant.rt import set_realtime_priority
 from dz_plant.plant_node import STATE_QOS
-from dz_plant.ros_params import (declare_schema, overrides_from_mapping, stamp_to_ns,
-                                 undeclared_overrides)
+from dz_plant.ros_params import SchemaNode, stamp_to_ns
 
 __all__ = ['ANALYSIS_FIELDS', 'ControllerNode', 'main']
 
@@ -49,7 +47,7 @@ ANALYSIS_FIELDS = ('reference', 'reference_velocity', 'error', 'effort_desired',
 _DEFAULT_PERIOD_NS = 500_000  # 2 kHz, used for the first sample only
 
 
-class ControllerNode(Node):
+class ControllerNode(SchemaNode):
     """Dead-zone compensating controller node (see the module docstring).
 
     Args:
@@ -64,18 +62,9 @@ class ControllerNode(Node):
     def __init__(self, node_name: str = 'controller',
                  parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
                  **kwargs: Any) -> None:
-        if isinstance(parameter_overrides, Mapping):
-            parameter_overrides = overrides_from_mapping(parameter_overrides)
         super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
-        name = self.declare_parameter('controller', 'afrc').value
-        if not isinstance(name, str):
-            raise ParameterError(f'controller must be a string, got {name!r}')
-        self._specs = controller_defaults(name)  # raises naming 'controller' if unknown
-        unknown = undeclared_overrides(self, self._specs)
-        if unknown:
-            raise ParameterError(
-                f'unknown parameter(s) for controller {name!r}: {", ".join(unknown)}')
-        values = declare_schema(self, self._specs)
+        name, self._specs, values = self.declare_selected_schema(
+            'controller', 'afrc', controller_defaults)
         self.law, self._values = build_control_law(values)
         self.command_timeout_s = float(self._values['command_timeout_s'])
         self.actuated_name: str | None = None

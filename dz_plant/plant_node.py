@@ -47,8 +47,7 @@ from dz_plant.config import build_plant, plant_defaults
 from dz_plant.deadzone import DeadZone
 from dz_plant.errors import CommandError, ParameterError
 from dz_plant.rt import set_realtime_priority
-from dz_plant.ros_params import (declare_schema, ns_to_stamp, overrides_from_mapping,
-                                 stamp_to_ns, undeclared_overrides)
+from dz_plant.ros_params import SchemaNode, ns_to_stamp, stamp_to_ns
 
 __all__ = ['PlantNode', 'STATE_QOS', 'main']
 
@@ -116,7 +115,7 @@ class _Stats:
         return (self.ticks - 1) * 1e9 / (self.last_tick_ns - self.first_tick_ns)
 
 
-class PlantNode(Node):
+class PlantNode(SchemaNode):
     """Servo-drive plant emulator node (see the module docstring).
 
     Args:
@@ -131,17 +130,8 @@ class PlantNode(Node):
     def __init__(self, node_name: str = 'plant',
                  parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
                  **kwargs: Any) -> None:
-        if isinstance(parameter_overrides, Mapping):
-            parameter_overrides = overrides_from_mapping(parameter_overrides)
         super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
-        model = self.declare_parameter('model', 'pmsm').value
-        if not isinstance(model, str):
-            raise ParameterError(f'model must be a string, got {model!r}')
-        specs = plant_defaults(model)  # raises naming 'model' if unknown
-        unknown = undeclared_overrides(self, specs)
-        if unknown:
-            raise ParameterError(f'unknown parameter(s) for model {model!r}: {", ".join(unknown)}')
-        values = declare_schema(self, specs)
+        model, _, values = self.declare_selected_schema('model', 'pmsm', plant_defaults)
         self.config, self.sim = build_plant(values)
         self.duration_s = self.config.duration_s
         self._values = values

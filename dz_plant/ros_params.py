@@ -6,7 +6,7 @@ module only maps them to rclpy.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -18,7 +18,7 @@ from rclpy.parameter import Parameter
 from dz_plant.config import ParamSpec
 from dz_plant.errors import ParameterError
 
-__all__ = ['declare_schema', 'overrides_from_mapping', 'ns_to_stamp', 'stamp_to_ns',
+__all__ = ['SchemaNode', 'declare_schema', 'overrides_from_mapping', 'ns_to_stamp', 'stamp_to_ns',
            'undeclared_overrides']
 
 
@@ -81,3 +81,41 @@ def ns_to_stamp(ns: int, stamp: Any) -> Any:
     """Fill a ``builtin_interfaces/Time`` from integer nanoseconds and return it."""
     stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
     return stamp
+
+
+class SchemaNode(Node):
+    """A node whose parameters come from a core schema selected by one parameter.
+
+    Accepts ``parameter_overrides`` as a plain mapping as well as rclpy ``Parameter`` objects,
+    so nodes compose in one process from scenario sections.
+    """
+
+    def __init__(self, node_name: str,
+                 parameter_overrides: Mapping[str, Any] | list[Parameter] | None = None,
+                 **kwargs: Any) -> None:
+        if isinstance(parameter_overrides, Mapping):
+            parameter_overrides = overrides_from_mapping(parameter_overrides)
+        super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
+
+    def declare_selected_schema(
+            self, selector: str, default: str,
+            specs_for: Callable[[str], dict[str, ParamSpec]],
+    ) -> tuple[str, dict[str, ParamSpec], dict[str, Any]]:
+        """Declare ``selector`` (e.g. ``model``), then the schema it selects.
+
+        Returns:
+            The selector's value, the schema, and the declared values.
+
+        Raises:
+            ParameterError: a wrong selector, a parameter the schema does not know, or one
+            rclpy refused; the message names it.
+        """
+        value = self.declare_parameter(selector, default).value
+        if not isinstance(value, str):
+            raise ParameterError(f'{selector} must be a string, got {value!r}')
+        specs = specs_for(value)  # raises naming the selector if its value is unknown
+        unknown = undeclared_overrides(self, specs)
+        if unknown:
+            raise ParameterError(
+                f'unknown parameter(s) for {selector} {value!r}: {", ".join(unknown)}')
+        return value, specs, declare_schema(self, specs)
