@@ -58,6 +58,8 @@ class SensorConfig:
         if self.torque_noise_std < 0:
             raise ParameterError(
                 f'sensors.torque_noise_std must be >= 0, got {self.torque_noise_std}')
+        if not 0 <= self.seed < 2 ** 63:  # numpy's generators take non-negative seeds only
+            raise ParameterError(f'sensors.seed must be in 0..2^63-1, got {self.seed}')
 
     def position_quantum(self, kind: str) -> float:
         """Encoder quantum for a joint of ``kind`` ('revolute' rad, 'prismatic' m, else 0)."""
