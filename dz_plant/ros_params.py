@@ -110,7 +110,10 @@ class SchemaNode(Node):
             ParameterError: a wrong selector, a parameter the schema does not know, or one
             rclpy refused; the message names it.
         """
-        value = self.declare_parameter(selector, default).value
+        # Dynamically typed, so 'model: 3' in a file gets the ParameterError below rather
+        # than rclpy's InvalidParameterTypeException (a traceback from the executables).
+        value = self.declare_parameter(selector, default,
+                                       ParameterDescriptor(dynamic_typing=True)).value
         if not isinstance(value, str):
             raise ParameterError(f'{selector} must be a string, got {value!r}')
         specs = specs_for(value)  # raises naming the selector if its value is unknown
