@@ -52,7 +52,7 @@ plant:
 controller:
   ros__parameters:
     # Paper 002 AFRC + smooth inverse (C4). C1-C4 differ only in `controller` and `inverse`:
-    # C1 afrc+none, C2 afrc+nonsmooth, C3 arc+smooth, C4 afrc+smooth (scripts/pmsm_compare.py).
+    # C1 afrc+none, C2 afrc+nonsmooth, C3 arc+smooth, C4 afrc+smooth (dz-run reproduce).
     controller: afrc
     inverse: smooth
     # k_dz: the paper gives none. 100 1/(N m) keeps the smooth inverse's compensation error
