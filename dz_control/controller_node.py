@@ -39,12 +39,20 @@ from dz_plant.rt import set_realtime_priority
 from dz_plant.plant_node import STATE_QOS
 from dz_plant.ros_params import SchemaNode, stamp_to_ns
 
-__all__ = ['ANALYSIS_FIELDS', 'ControllerNode', 'main']
+__all__ = ['ANALYSIS_FIELDS', 'ControllerNode', 'analysis_names', 'main']
 
 #: The first entries of every ``controller/analysis`` message, in order.
 ANALYSIS_FIELDS = ('reference', 'reference_velocity', 'error', 'effort_desired', 'voltage')
 
 _DEFAULT_PERIOD_NS = 500_000  # 2 kHz, used for the first sample only
+
+
+def analysis_names(signals: Mapping[str, Any]) -> list[str]:
+    """Names of a ``controller/analysis`` message: :data:`ANALYSIS_FIELDS`, then the
+    controller's signals, a signal named like a field prefixed ``controller_`` so that every
+    name is unique (a reader keys the values by name)."""
+    return list(ANALYSIS_FIELDS) + [f'controller_{k}' if k in ANALYSIS_FIELDS else k
+                                    for k in signals]
 
 
 class ControllerNode(SchemaNode):
@@ -115,7 +123,7 @@ class ControllerNode(SchemaNode):
         a = self._analysis
         a.header.stamp = msg.header.stamp
         if not a.name:
-            a.name = list(ANALYSIS_FIELDS) + list(out.signals)
+            a.name = analysis_names(out.signals)
         a.position = [out.reference.position, out.reference.velocity, out.error, out.effort,
                       out.voltage] + [float(v) for v in out.signals.values()]
         self._analysis_pub.publish(a)

@@ -125,7 +125,7 @@ class _PendulumPD(Controller):
             error, error_rate = float(error), float(error_rate)
         out = pd_law(error, error_rate, self.params.k_p, self.params.k_d,
                      self._model_term(q, qd), self._sign_gain())
-        self._signals = {'error': error, 'error_rate': error_rate, **out}
+        self._signals = {'e12': error, 'e22': error_rate, **out}
         return out['u']
 
     def signals(self) -> dict[str, float]:

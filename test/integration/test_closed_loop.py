@@ -92,3 +92,16 @@ def test_dz_run_identify_then_run(tmp_path):
         assert ident['fit'][key] == pytest.approx(true, rel=0.01, abs=0.003)
     assert ident['configured']['tracking_rmse'] < 2e-4 and s['tracking_rmse'] < 2e-4
     assert (tmp_path / 'r' / 'identified_deadzone.yaml').is_file()
+
+
+@pytest.mark.parametrize('scenario', ['pmsm', 'cart_pendulum'])
+def test_ros_lockstep_matches_offline_loop(scenario):
+    """Through the real nodes and DDS, lockstep gives the offline closed loop's trajectory (the
+    controller takes t and dt from stamps in ns, hence ~1e-13 rather than bit equality)."""
+    from dz_control.scenario import simulate
+    sections = load_scenario(scenario)
+    trace = simulate(sections['plant'], sections['controller'], 1.0)
+    result = _run(scenario, 1.0)
+    np.testing.assert_allclose(result.samples['error'], trace.error, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.samples['voltage'], trace.voltage, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.samples['effort_desired'], trace.effort, rtol=0, atol=1e-9)

@@ -81,7 +81,7 @@ def test_signals_add_up(cls: type) -> None:
     s = ctrl.signals()
     assert s['u'] == u
     np.testing.assert_allclose(s['p_term'] + s['d_term'] + s['model_term'] + s['sign_term'], u)
-    assert s['error'] == pytest.approx(0.2) and s['error_rate'] == pytest.approx(-0.7)
+    assert s['e12'] == pytest.approx(0.2) and s['e22'] == pytest.approx(-0.7)
     ctrl.reset()
     assert ctrl.signals() == {}
 

@@ -27,3 +27,17 @@ def test_unknown_controller_is_named():
     from dz_plant.errors import ParameterError
     with pytest.raises(ParameterError, match='controller must be one of'):
         select_controller(load_scenario('pmsm')['controller'], 'lqr')
+
+
+@pytest.mark.parametrize('scenario', ['pmsm', 'cart_pendulum', 'furuta', 'delay_example_1',
+                                      'delay_example_2'])
+def test_analysis_names_are_unique_for_every_controller(scenario):
+    """A reader keys controller/analysis by name: a duplicated name would mix two signals."""
+    from dz_control.config import build_control_law
+    from dz_control.controller_node import analysis_names
+    law, _ = build_control_law(load_scenario(scenario)['controller'])
+    model = law.controller.model
+    out = law.compute(0.0, [0.01] * len(model.joint_names), [0.0] * len(model.joint_names), 5e-4)
+    names = analysis_names(out.signals)
+    assert len(names) == len(set(names)), names
+    assert analysis_names({'error': 1.0, 'z': 2.0})[-2:] == ['controller_error', 'z']
