@@ -516,9 +516,14 @@ def _faulty_loop(tmp_path: Path, context: Any, faults: dict[str, Any], duration_
     probe = Probe(context)
     procs = [Proc('dz_control.fault_injector', tmp_path / f'inj{tag}.log', None, tuple(args)),
              Proc('dz_control.controller_node', tmp_path / f'ctrl{tag}.log', params,
-                  ('-r', 'drive/command:=drive/command_raw')),
-             Proc('dz_plant.plant_node', tmp_path / f'plant{tag}.log', params)]
+                  ('-r', 'drive/command:=drive/command_raw'))]
     try:
+        # The plant starts ticking once the controller is there: first match the probe's
+        # analysis subscription, or it may miss the start of the run.
+        analysis_sub = next(s for s in probe.node.subscriptions
+                            if s.topic_name.endswith('controller/analysis'))
+        assert probe.spin_until(lambda: analysis_sub.get_publisher_count() > 0, 40.0)
+        procs.append(Proc('dz_plant.plant_node', tmp_path / f'plant{tag}.log', params))
         assert probe.spin_until(lambda: probe.final_plant() is not None,
                                 duration_s * 4 + 40.0), procs[2].text()[-2000:]
         final = probe.final_plant()
@@ -534,7 +539,8 @@ def _faulty_loop(tmp_path: Path, context: Any, faults: dict[str, Any], duration_
     errors = np.asarray(probe.errors[:n])
     return {
         'faults': faults, 'codes': codes,
-        'rmse': rmse(errors), 'max_error': float(np.max(np.abs(errors))),
+        'rmse': rmse(errors),
+        'max_error': float(np.max(np.abs(errors))) if errors.size else math.nan,
         'samples': int(errors.size),
         'plant': {k: int(final[k]) for k in ('stale_commands', 'rejected_commands',
                                              'missed_commands', 'late_ticks', 'overruns',
@@ -576,14 +582,7 @@ def test_message_faults_plant_keeps_newest_counts_rest_tracks(context, tmp_path)
 @pytest.mark.timeout(3600)
 def test_tracking_vs_fault_rate_sweep(context, tmp_path, capsys):
     """The figures of docs/RELIABILITY.md: tracking RMSE vs fault kind and rate (printed)."""
-    base = {'seed': 5}
-    cases: list[dict[str, Any]] = [dict(base)]
-    for kind in ('drop_rate', 'duplicate_rate', 'reorder_rate'):
-        for rate in (0.1, 0.3, 0.5):
-            cases.append({**base, kind: rate})
-    for delay in (0.5, 1.0, 2.0, 5.0):
-        cases.append({**base, 'delay_rate': 1.0, 'delay_ms': delay})
-    cases.append({**base, 'delay_rate': 0.3, 'delay_ms': 5.0})
+    cases = _sweep_cases()
     duration = float(os.environ.get('DZ_FAULT_SWEEP_S', '5'))
     rows = [_faulty_loop(tmp_path, context, c, duration, tag=str(i)) for i, c in enumerate(cases)]
     out = os.environ.get('DZ_FAULT_SWEEP_JSON')
@@ -598,6 +597,102 @@ def test_tracking_vs_fault_rate_sweep(context, tmp_path, capsys):
             print(f'{f:<42} {r["rmse"]:11.3e} {r["max_error"]:9.2e} {p["stale_commands"]:6d} '
                   f'{p["missed_commands"]:6d} {p["late_ticks"]:5d} '
                   f'{r["latency_p50_us"]:8.0f}/{r["latency_p99_us"]:<8.0f} {r["rate_hz"]:7.1f}')
+
+
+def emulate_faults(faults: dict[str, Any], duration_s: float,
+                   latency_ns: int = 100_000) -> dict[str, Any]:
+    """The realtime loop with ideal timing, offline: the plant's command semantics, the
+    injector's fault plan, a fixed transport + compute latency, and no host in the way.
+
+    The answer to state ``k`` (sent at ``t_k``) arrives at ``t_k + latency`` (plus
+    ``delay_ms`` when delayed; just after the answer to ``k + 1`` when reordered). At tick
+    ``k + 1`` the plant takes what has arrived, in arrival order, keeps the newest answer
+    (older and repeated ones are stale, as in :class:`PlantNode`), and integrates
+    ``[t_k, t_{k+1})`` with it. This isolates the faults' effect on tracking from the host's
+    scheduling, which dominates the realtime figures on a loaded machine.
+    """
+    from dz_control.config import build_control_law
+    from dz_plant.config import build_plant
+
+    sections = load_scenario('pmsm')
+    _, sim = build_plant(dict(sections['plant'], clock_mode='lockstep'))
+    law, _ = build_control_law(sections['controller'])
+    plan = FaultPlan(FaultConfig(**faults))
+    period = PERIOD_NS
+    n = round(duration_s * 2000)
+    pending: list[tuple[int, int, float]] = []  # (arrival ns, answered step, volts)
+    held_step, held_v = -1, 0.0
+    stale = missed = 0
+    errors = []
+    for k in range(n):
+        m = sim.measure()
+        out = law.compute(m.t, m.position, m.velocity, sim.dt)
+        errors.append(out.error)
+        a = plan.next()
+        if not a.drop:
+            t = k * period + latency_ns
+            if a.delay_ns:
+                t += a.delay_ns
+            elif a.reorder:
+                t = (k + 1) * period + latency_ns + 1
+            pending += [(t + c, k, out.voltage) for c in range(a.copies)]
+        tick = (k + 1) * period
+        pending.sort()
+        while pending and pending[0][0] <= tick:
+            _, step, volts = pending.pop(0)
+            if step <= held_step:
+                stale += 1
+            else:
+                held_step, held_v = step, volts
+        if held_step != k:
+            missed += 1
+        sim.step(held_v)
+    e = np.asarray(errors)
+    return {'faults': faults, 'rmse': rmse(e), 'max_error': float(np.max(np.abs(e))),
+            'stale': stale, 'missed': missed}
+
+
+def _sweep_cases() -> list[dict[str, Any]]:
+    base = {'seed': 5}
+    cases: list[dict[str, Any]] = [dict(base)]
+    for kind in ('drop_rate', 'duplicate_rate', 'reorder_rate'):
+        for rate in (0.1, 0.3, 0.5):
+            cases.append({**base, kind: rate})
+    for delay in (0.5, 1.0, 2.0, 5.0):
+        cases.append({**base, 'delay_rate': 1.0, 'delay_ms': delay})
+    cases.append({**base, 'delay_rate': 0.3, 'delay_ms': 5.0})
+    return cases
+
+
+@pytest.mark.slow
+def test_tracking_degrades_gracefully_with_ideal_timing():
+    """Offline (no host noise): drops and reorders up to 30 % cost little tracking; a
+    duplicate costs nothing; the counts follow the plan."""
+    base = emulate_faults({'seed': 5}, 2.0)
+    dup = emulate_faults({'seed': 5, 'duplicate_rate': 0.5}, 2.0)
+    drop = emulate_faults({'seed': 5, 'drop_rate': 0.3}, 2.0)
+    reorder = emulate_faults({'seed': 5, 'reorder_rate': 0.3}, 2.0)
+    assert base['stale'] == 0 and base['missed'] == 0
+    assert dup['rmse'] == base['rmse'] and dup['stale'] > 0.4 * 4000
+    for r in (drop, reorder):
+        assert r['missed'] > 0.2 * 4000
+        assert r['rmse'] < 3.0 * base['rmse'] + 1e-3, (base, r)
+
+
+@pytest.mark.perf
+def test_tracking_vs_fault_rate_offline_table(capsys):
+    """The ideal-timing column of docs/RELIABILITY.md (printed)."""
+    duration = float(os.environ.get('DZ_FAULT_SWEEP_S', '10'))
+    rows = [emulate_faults(c, duration) for c in _sweep_cases()]
+    out = os.environ.get('DZ_FAULT_OFFLINE_JSON')
+    if out:
+        Path(out).write_text(json.dumps(rows, indent=2))
+    with capsys.disabled():
+        print(f'\n{"faults":<42} {"RMSE (rad)":>11} {"max|e|":>9} {"stale":>6} {"missed":>6}')
+        for r in rows:
+            f = ', '.join(f'{k}={v}' for k, v in r['faults'].items() if k != 'seed') or 'none'
+            print(f'{f:<42} {r["rmse"]:11.3e} {r["max_error"]:9.2e} {r["stale"]:6d} '
+                  f'{r["missed"]:6d}')
 
 
 # -- 4. stale commands: realtime duplicates and commands for samples not yet published ------------
