@@ -108,8 +108,9 @@ class FaultAction:
 class FaultPlan:
     """Seeded fault decisions, one :class:`FaultAction` per message, no ROS.
 
-    No ROS: testable offline. Four uniform draws per message, always (whatever the outcome), so the decision for message
-    ``i`` depends only on the seed and ``i``, not on the rates of the other faults.
+    No ROS: testable offline. Four uniform draws per message, always (whatever the outcome),
+    so the decision for message ``i`` depends only on the seed and ``i``, not on the rates of
+    the other faults.
     """
 
     def __init__(self, config: FaultConfig) -> None:

@@ -40,9 +40,13 @@ down() {
     for ns in "$NS_A" "$NS_B"; do
         if _exists "$ns"; then
             # Processes still inside would keep the namespace's network alive: end them.
-            for pid in $(ip netns pids "$ns" 2>/dev/null); do kill -TERM "$pid" 2>/dev/null || true; done
+            for pid in $(ip netns pids "$ns" 2>/dev/null); do
+                kill -TERM "$pid" 2>/dev/null || true
+            done
             sleep 0.2
-            for pid in $(ip netns pids "$ns" 2>/dev/null); do kill -KILL "$pid" 2>/dev/null || true; done
+            for pid in $(ip netns pids "$ns" 2>/dev/null); do
+                kill -KILL "$pid" 2>/dev/null || true
+            done
             ip netns del "$ns"
         fi
     done

@@ -31,7 +31,6 @@ from dz_control.bag import BagReader
 from dz_control.controller_node import ControllerNode
 from dz_control.fault_injector import FaultConfig, FaultInjector, FaultPlan
 from dz_control.loop import DirectSpinner, hot_subscriptions
-from dz_control.record_node import Recorder
 from dz_control.run import _write_params_file
 from dz_control.scenario import load_scenario
 from dz_plant.plant_node import STATE_QOS, PlantNode
@@ -751,7 +750,7 @@ def test_realtime_plant_counts_duplicates_and_ignores_future_stamps(context, tmp
     np.testing.assert_allclose(np.median(efforts_after), 36.65 * (0.2 - 0.082), atol=0.05)
 
 
-# -- 5. clock faults in lockstep --------------------------------------------------------------------
+# -- 5. clock faults in lockstep ------------------------------------------------------------------
 
 @pytest.mark.timeout(60)
 def test_lockstep_commands_for_wrong_steps_are_ignored_and_counted(context):
@@ -829,7 +828,7 @@ def test_lockstep_dropped_command_times_out_with_an_error(context):
     assert wall < 30.0
 
 
-# -- 6. recording faults ----------------------------------------------------------------------------
+# -- 6. recording faults --------------------------------------------------------------------------
 
 def _mount_tmpfs(path: Path, options: str) -> None:
     path.mkdir(parents=True, exist_ok=True)

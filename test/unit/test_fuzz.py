@@ -141,7 +141,7 @@ def test_fuzzed_commands_through_the_plant_node(context):
     assert seen['valid'] > 10 and seen['invalid'] > 10, seen
 
 
-# -- parameter mappings and files through the builders ---------------------------------------------
+# -- parameter mappings and files through the builders --------------------------------------------
 
 _UNKNOWN = 'physics.warp_factor'
 
@@ -258,7 +258,7 @@ def test_fuzzed_parameter_files_load_and_build_or_name_the_problem(data, tmp_pat
     assert not _must_fail(kind, key, value, specs.get(key)), f'{kind} {key}={value!r} accepted'
 
 
-# -- parameters through the nodes and the executables ----------------------------------------------
+# -- parameters through the nodes and the executables ---------------------------------------------
 
 _ROS_VALUES = st.one_of(st.text(max_size=4), st.booleans(), st.integers(-10**6, 10**6),
                         st.floats(allow_nan=True), st.lists(st.floats(allow_nan=False),
