@@ -68,7 +68,8 @@ controller:
     model: cart_pendulum    # nominal model for n_hat_1 = n_1 (Lemma 2), exact parameters
     regulated_joint: 1           # the pendulum angle x12 (cart (m), pendulum (rad))
     command_timeout_s: 0.5
-    realtime_priority: 50      # executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
+    realtime_priority: 0       # executable: normal scheduling: it busy-polls (busy_poll_s), and a
+                               # FIFO busy-poller starves the recorder on 2 cores (measured)
     busy_poll_s: 0.002        # executable: poll between 2 kHz states (one core) for latency
     # Dead-zone estimates of the inverse: exact, as the paper assumes ("defined as in (2)").
     deadzone.m_p: 5.0            # N/V

@@ -54,7 +54,8 @@ controller:
     model: delay_example_1       # nominal model: fixes the order n = 2 the gains must have
     regulated_joint: 0           # x1
     command_timeout_s: 0.5
-    realtime_priority: 50      # executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
+    realtime_priority: 0       # executable: normal scheduling: it busy-polls (busy_poll_s), and a
+                               # FIFO busy-poller starves the recorder on 2 cores (measured)
     busy_poll_s: 0.002        # executable: poll between 2 kHz states (one core) for latency
     deadzone.m_p: 1.0            # m_min (m_r = m_l = 1, constant)
     deadzone.b_p: 0.5            # b_r_max = sup(0.4 + 0.1 sin t), the paper's bar b_r = 0.5

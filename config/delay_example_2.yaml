@@ -56,7 +56,8 @@ controller:
     model: delay_example_2       # nominal model: fixes the order n = 3 the gains must have
     regulated_joint: 0           # x1
     command_timeout_s: 0.5
-    realtime_priority: 50      # executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
+    realtime_priority: 0       # executable: normal scheduling: it busy-polls (busy_poll_s), and a
+                               # FIFO busy-poller starves the recorder on 2 cores (measured)
     busy_poll_s: 0.002        # executable: poll between 2 kHz states (one core) for latency
     deadzone.m_p: 1.0            # m_min
     deadzone.b_p: 1.5            # b_r_max = sup(0.5 + sin t), the paper's bar b_r = 1.5

@@ -63,7 +63,8 @@ controller:
     model: pmsm
     regulated_joint: 0
     command_timeout_s: 0.5
-    realtime_priority: 50      # executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
+    realtime_priority: 0       # executable: normal scheduling: it busy-polls (busy_poll_s), and a
+                               # FIFO busy-poller starves the recorder on 2 cores (measured)
     busy_poll_s: 0.002        # executable: poll between 2 kHz states (one core) for latency
     # Inverse estimates = the identified values (paper 002 section 4.2), equal to the plant truth.
     deadzone.m_p: 36.65          # N m/V
