@@ -158,12 +158,14 @@ def _collect(runs: list[dict[str, float]]) -> dict[str, Any]:
     return {k: spread([r[k] for r in runs]) for k in keys}
 
 
-def platform_lateness(seconds: float = 4.0, priority: int = 0) -> dict[str, float]:
+def platform_lateness(seconds: float = 4.0, priority: int = 0,
+                      busy: bool = False) -> dict[str, float]:
     """Baseline without ROS or physics: a bare 2 kHz Python sleep loop's tick lateness.
 
     The same wait as the plant's tick thread (sleep to 150 us before the deadline, then yield),
     so the realtime figures can be read against what this host gives any 2 kHz loop: where
-    this baseline is already late, no design of the nodes can be on time.
+    this baseline is already late, no design of the nodes can be on time. ``busy`` spins on the
+    clock without ever sleeping: late ticks then mean the whole (virtual) CPU was taken away.
     """
     import threading
     result: dict[str, float] = {}
@@ -177,10 +179,11 @@ def platform_lateness(seconds: float = 4.0, priority: int = 0) -> dict[str, floa
         for k in range(1, int(seconds * 2000)):
             deadline = start + k * period
             now = time.monotonic_ns()
-            if deadline - now > 150_000:
+            if not busy and deadline - now > 150_000:
                 time.sleep((deadline - now - 150_000) / 1e9)
             while (now := time.monotonic_ns()) < deadline:
-                time.sleep(0)
+                if not busy:
+                    time.sleep(0)
             late.append(now - deadline)
         a = np.array(late) / 1e3
         result.update(p50_us=float(np.percentile(a, 50)), p99_us=float(np.percentile(a, 99)),
@@ -194,14 +197,16 @@ def platform_lateness(seconds: float = 4.0, priority: int = 0) -> dict[str, floa
 
 def bench_realtime(duration_s: float = 30.0, repeats: int = 3) -> dict[str, Any]:
     """Realtime figures (see the module docstring), median and spread over ``repeats``."""
-    baseline = []
+    baseline, busy = [], []
     with tempfile.TemporaryDirectory(prefix='dz-bench-') as tmp:
         runs = []
         for _ in range(repeats):
             baseline.append(platform_lateness())
+            busy.append(platform_lateness(busy=True))
             runs.append(_realtime_once(duration_s, Path(tmp)))
     out = _collect(runs)
     out['platform_baseline'] = _collect(baseline)
+    out['platform_baseline_busy_wait'] = _collect(busy)
     cpu = {n: out.pop(f'cpu_percent_{n}') for n in ('plant', 'controller')}
     out['cpu_percent'] = cpu
     rss = {n: out.pop(f'rss_growth_mb_{n}') for n in ('plant', 'controller')
