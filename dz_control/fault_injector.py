@@ -38,13 +38,12 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from dz_control.loop import DirectSpinner
 from dz_plant.errors import ParameterError
 from dz_plant.plant_node import STATE_QOS
-from dz_plant.ros_params import overrides_from_mapping
+from dz_plant.ros_params import SchemaNode
 
 __all__ = ['FaultAction', 'FaultConfig', 'FaultInjector', 'FaultPlan', 'main']
 
@@ -131,7 +130,7 @@ class FaultPlan:
         return FaultAction(copies=copies)
 
 
-class FaultInjector(Node):
+class FaultInjector(SchemaNode):
     """Forward ``input_topic`` to ``output_topic`` with faults (see the module docstring).
 
     Args:
@@ -146,8 +145,6 @@ class FaultInjector(Node):
     def __init__(self, node_name: str = 'fault_injector',
                  parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
                  **kwargs: Any) -> None:
-        if isinstance(parameter_overrides, Mapping):
-            parameter_overrides = overrides_from_mapping(parameter_overrides)
         super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
         known = {f.name for f in fields(FaultConfig)} | {'input_topic', 'output_topic',
                                                          'use_sim_time',

@@ -11,8 +11,12 @@ import fcntl
 import os
 import sys
 import tempfile
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
@@ -42,3 +46,26 @@ if 'DZ_SERVO_TEST_DOMAIN' not in os.environ:
     os.environ['DZ_SERVO_TEST_DOMAIN'] = os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+
+
+@pytest.fixture
+def context() -> Iterator[Any]:
+    """A fresh rclpy context per test; nodes created with it are torn down at its shutdown."""
+    import rclpy
+    from rclpy.context import Context
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def spin_until(executor: Any, predicate: Callable[[], bool], timeout_s: float) -> bool:
+    """Spin ``executor`` until ``predicate()`` holds or ``timeout_s`` (wall) passes."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.005)
+    return True

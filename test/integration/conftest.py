@@ -1,31 +1,7 @@
-"""Fixtures for launch-free integration tests: one rclpy Context per test, torn down after."""
+"""Fixtures for launch-free integration tests: ``context`` and ``spin_until`` live in
+``test/conftest.py`` (shared with the unit tests that start nodes)."""
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Iterator
+from ..conftest import spin_until
 
-import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import Executor
-
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    """A fresh rclpy context; nodes created with it are destroyed by the test or at shutdown."""
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
-
-
-def spin_until(executor: Executor, predicate: Callable[[], bool], timeout_s: float) -> bool:
-    """Spin ``executor`` until ``predicate()`` holds or ``timeout_s`` (wall) passes."""
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.01)
-    return True
+__all__ = ['spin_until']

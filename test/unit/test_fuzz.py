@@ -20,18 +20,15 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-import rclpy
 import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -44,6 +41,7 @@ from dz_plant.errors import ParameterError
 from dz_plant.plant_node import STATE_QOS, PlantNode
 from dz_plant.ros_params import ns_to_stamp, stamp_to_ns
 from dz_plant.sensors import Dac, SensorConfig
+from ..conftest import spin_until
 
 ROOT = Path(__file__).resolve().parents[2]
 PERIOD_NS = 500_000
@@ -51,25 +49,6 @@ def _fuzz(examples: int) -> settings:
     return settings(max_examples=examples, deadline=None, database=None,
                     suppress_health_check=[HealthCheck.too_slow,
                                            HealthCheck.function_scoped_fixture])
-
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
-
-
-def _spin_until(ex: SingleThreadedExecutor, pred: Callable[[], bool], timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not pred():
-        if time.monotonic() > deadline:
-            return False
-        ex.spin_once(timeout_sec=0.005)
-    return True
 
 
 # -- commands through the real plant node ---------------------------------------------------------
@@ -101,7 +80,7 @@ def test_fuzzed_commands_through_the_plant_node(context):
     dac = Dac(SensorConfig())
     seen = {'valid': 0, 'invalid': 0}
     try:
-        assert _spin_until(ex, lambda: len(states) == 1, 20.0)
+        assert spin_until(ex, lambda: len(states) == 1, 20.0)
 
         @_fuzz(120)
         @given(names=_names, effort=_efforts, offset=_stamp_offsets,
@@ -120,8 +99,8 @@ def test_fuzzed_commands_through_the_plant_node(context):
             pub.publish(cmd)
             if valid:
                 seen['valid'] += 1
-                assert _spin_until(ex, lambda: plant.sim.step_index == step + 1, 5.0)
-                assert _spin_until(ex, lambda: len(states) == step + 2, 5.0)
+                assert spin_until(ex, lambda: plant.sim.step_index == step + 1, 5.0)
+                assert spin_until(ex, lambda: len(states) == step + 2, 5.0)
                 applied = plant.sim.measure().voltage
                 with np.errstate(over='ignore', invalid='ignore'):
                     expected = float(dac.convert(effort[0])[0])
@@ -129,8 +108,8 @@ def test_fuzzed_commands_through_the_plant_node(context):
                 assert np.all(np.isfinite(plant.sim.state))
             else:
                 seen['invalid'] += 1
-                assert _spin_until(ex, lambda: plant.rejected + plant.stale == counted + 1, 5.0)
-                _spin_until(ex, lambda: False, 0.002)  # nothing else follows
+                assert spin_until(ex, lambda: plant.rejected + plant.stale == counted + 1, 5.0)
+                spin_until(ex, lambda: False, 0.002)  # nothing else follows
                 assert plant.sim.step_index == step
                 np.testing.assert_array_equal(plant.sim.state, x0)
 
