@@ -96,7 +96,9 @@ class Dac:
         """Return the output voltage (V) for the commanded ``v`` and whether it saturated."""
         v = np.asarray(v, dtype=float)
         if self.bits:
-            code = np.round((v - self.v_min) / self.lsb)
+            # Clip first: a huge (finite) command would overflow the code computation.
+            span = np.clip(v, self.v_min - self.lsb, self.v_max + self.lsb) - self.v_min
+            code = np.round(span / self.lsb)
             out = self.v_min + np.clip(code, 0, 2 ** self.bits - 1) * self.lsb
         else:
             out = np.clip(v, self.v_min, self.v_max)
