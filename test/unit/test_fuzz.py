@@ -46,7 +46,9 @@ from ..conftest import spin_until
 ROOT = Path(__file__).resolve().parents[2]
 PERIOD_NS = 500_000
 def _fuzz(examples: int) -> settings:
-    return settings(max_examples=examples, deadline=None, database=None,
+    # derandomize: the same examples every run, so a CI failure reproduces and the checks on
+    # how many valid/invalid commands were generated are not left to chance.
+    return settings(max_examples=examples, deadline=None, database=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow,
                                            HealthCheck.function_scoped_fixture])
 
