@@ -8,7 +8,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.dz_servo-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: run test venv bench soak twohost colcon clean
+.PHONY: run test venv bench bench-test soak twohost colcon clean
 
 $(STAMP): requirements.txt requirements-dev.txt constraints.txt setup.py package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,9 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/dz-bench --json bench.json
+
+bench-test: $(STAMP)
+	$(BIN)/python -m pytest -m perf -p no:cacheprovider
 
 soak: $(STAMP)
 	$(BIN)/python -m pytest -m soak -p no:cacheprovider
