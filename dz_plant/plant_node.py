@@ -25,6 +25,7 @@ Clock modes:
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import threading
 import time
@@ -500,8 +501,12 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # The run is over: a Ctrl-C or SIGINT from a supervisor during the teardown must not
+        # kill the process half way (it exited -2 instead of 0 when stopped right after
+        # finishing).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         error = node.error
-        node.flush(timeout_s=1.0)
+        node.flush(timeout_s=0.5)
         node.destroy_node()
         rclpy.try_shutdown()
     return 1 if error else 0
