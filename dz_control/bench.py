@@ -401,8 +401,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             results['lockstep'] = bench_lockstep(args.lockstep_s, args.repeats)
         elif name == 'offline':
             from dz_control.bench_offline import bench_batch, bench_single_run
-            results['offline'] = {**bench_single_run(repeats=args.repeats),
-                                  **bench_batch(repeats=args.repeats)}
+            single = bench_single_run(repeats=args.repeats)
+            batch = bench_batch(repeats=args.repeats)
+            results['offline'] = {
+                'single_run_realtime_factor': single.pop('single_run_realtime_factor'),
+                'batch_run_seconds_per_s': batch.pop('batch_run_seconds_per_s'),
+                'batch_by_n': batch.pop('batch_by_n'),
+                'single_run': single, 'batch': batch,  # targets, met, wall times
+            }
         elif name == 'recording':
             results['recording'] = bench_recording(repeats=args.repeats)
         print(f'[dz-bench] {name}: {time.monotonic() - t:.1f} s', file=sys.stderr, flush=True)
