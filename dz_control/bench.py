@@ -9,7 +9,8 @@ Every figure is the median over ``--repeats`` runs in this one invocation, with 
   answered the previous state), late ticks, CPU per process; resident memory growth of each
   process between 20% of the run and its end.
 * ``lockstep``: the same loop in one process, 10 s of sim time: steps/s, real-time factor, and
-  determinism (two runs give identical command and state streams, by SHA-256).
+  determinism (two runs give identical command and state streams, by SHA-256); and the plant
+  alone against a trivial responder (the loop's ceiling without the control law).
 * ``offline``: the pure core without ROS (:mod:`dz_control.bench_offline`).
 * ``recording``: a recorder process against three JointState topics at increasing rates: the
   highest total rate with zero loss, and the offline write rate of the bag writer.
@@ -224,6 +225,46 @@ def _stream_hash(samples: dict[str, list[float]]) -> str:
     return h.hexdigest()
 
 
+def _lockstep_trivial_once(duration_s: float) -> float:
+    """Steps/s of the lockstep plant alone: a responder answering every state with 0.2 V."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from dz_control.loop import DirectSpinner, hot_subscriptions
+    from dz_plant.plant_node import STATE_QOS, PlantNode
+
+    context = Context()
+    rclpy.init(context=context, args=[])
+    plant = PlantNode(parameter_overrides={'clock_mode': 'lockstep', 'duration_s': duration_s},
+                      context=context)
+    responder = Node('bench_responder', context=context)
+    try:
+        pub = responder.create_publisher(JointState, 'drive/command', STATE_QOS)
+        cmd = JointState(name=[plant.actuated_name], effort=[0.2])
+
+        def answer(msg: JointState) -> None:
+            cmd.header.stamp = msg.header.stamp
+            pub.publish(cmd)
+
+        responder.create_subscription(JointState, 'joint_states', answer, STATE_QOS)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(plant)
+        executor.add_node(responder)
+        spinner = DirectSpinner(executor, hot_subscriptions([plant, responder],
+                                                            ('joint_states', 'drive/command')))
+        spinner.spin_until(lambda: plant.sim.step_index > 0)
+        t0, k0 = time.perf_counter(), plant.sim.step_index
+        spinner.spin_until(plant.finished.done)
+        return (plant.sim.step_index - k0) / (time.perf_counter() - t0)
+    finally:
+        plant.destroy_node()
+        responder.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
 def bench_lockstep(duration_s: float = 10.0, repeats: int = 3) -> dict[str, Any]:
     """Lockstep steps/s through DDS in one process, and the determinism check."""
     rates: list[float] = []
@@ -233,10 +274,11 @@ def bench_lockstep(duration_s: float = 10.0, repeats: int = 3) -> dict[str, Any]
         rates.append(result.summary['steps_per_s'])
         hashes.append(_stream_hash(result.samples))
     steps = spread(rates)
+    trivial = spread([_lockstep_trivial_once(duration_s / 2) for _ in range(repeats)])
     return {'steps_per_s': steps,
             'realtime_factor': {k: (v / 2000.0 if k != 'n' else v) for k, v in steps.items()},
             'deterministic': len(set(hashes)) == 1, 'stream_sha256': hashes[0],
-            'duration_s': duration_s}
+            'duration_s': duration_s, 'plant_with_trivial_responder_steps_per_s': trivial}
 
 
 def _publish_at(rate_hz: float, seconds: float, publish: Callable[[int], None]) -> None:
