@@ -296,8 +296,14 @@ def test_controller_killed_watchdog_recorder_gap_and_restart(context, tmp_path):
     assert offs, plant.text()[-2000:]
     delay_s = offs[0] - last_before * 1e-9
     assert timeout_s * 0.8 <= delay_s <= timeout_s + 0.25, delay_s  # loose: shared host
-    # While torque is off the torque sensor reads only its noise (0.02 N m std).
-    quiet = (states['log'] > offs[0] * 1e9 + 2e7) & (states['log'] < first_after - 2e7)
+    # While torque is off the torque sensor reads only its noise (0.02 N m std). The window is
+    # taken in sample stamps, not receive times: a recorder lagging on a loaded host receives
+    # pre-kill states (torque on) after the watchdog tripped. Sim time never runs ahead of the
+    # wall clock, so stamps beyond the last answered one + command_timeout_s are torque-off.
+    k_last = cmds['stamp'][cmds['log'] < restart_ns].max()
+    k_first = cmds['stamp'][cmds['log'] > restart_ns].min()
+    quiet = ((states['stamp'] > k_last + (timeout_s + 0.02) * 1e9)
+             & (states['stamp'] < k_first - 2e7))
     assert quiet.sum() > 1000 and np.max(np.abs(states['effort'][quiet])) < 0.15
     # The restarted controller resumes control: it answers the states again (the watchdog
     # is back to ok, above), and tracks as well as the first one did.
