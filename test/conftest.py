@@ -69,3 +69,12 @@ def spin_until(executor: Any, predicate: Callable[[], bool], timeout_s: float) -
             return False
         executor.spin_once(timeout_sec=0.005)
     return True
+
+
+def pytest_collection_modifyitems(config: Any, items: list[Any]) -> None:
+    """Tests marked ``realtime`` judge a shared VM's wall clock, which stalls for tens of ms
+    at times (see dz-bench's platform baseline): one rerun absorbs a host stall; failing twice
+    is a failure."""
+    for item in items:
+        if item.get_closest_marker('realtime') is not None:
+            item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=1))
