@@ -300,6 +300,13 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
         drain_until = time.monotonic() + 2.0
         spinner.spin_until(lambda: len(stamps) >= steps or time.monotonic() > drain_until)
         if recorder is not None:
+            # The last state and command may still be in flight to the recorder: wait for them
+            # (the plant publishes states 0..N, the controller answers 0..N-1 and N).
+            want = {'/joint_states': steps + 1, '/drive/command': steps}
+            drain_until = time.monotonic() + 2.0
+            spinner.spin_until(lambda: all(recorder.received.get(t, 0) >= n
+                                           for t, n in want.items())
+                               or time.monotonic() > drain_until)
             if loop is not None:
                 loop.close()  # the controller process is still up: stop it before closing
             recording = recorder.close()

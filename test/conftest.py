@@ -25,10 +25,8 @@ if str(ROOT) not in sys.path:
 _DOMAIN_LOCK: IO[str] | None = None
 
 
-def _claim_domain_id() -> int:
-    """Lock and return a free domain id in 1..100 (the usable range below 101)."""
-    global _DOMAIN_LOCK
-    start = os.getpid() % 100
+def _lock_free_domain(start: int) -> tuple[int, IO[str]]:
+    """Lock a free domain id in 1..100 (the usable range below 101), searching from ``start``."""
     for i in range(100):
         domain = 1 + (start + i) % 100
         f = open(Path(tempfile.gettempdir()) / f'dz_servo-domain-{domain}.lock', 'w')
@@ -37,9 +35,14 @@ def _claim_domain_id() -> int:
         except OSError:
             f.close()
             continue
-        _DOMAIN_LOCK = f  # held until the process exits
-        return domain
+        return domain, f
     raise RuntimeError('no free ROS_DOMAIN_ID in 1..100 on this host')
+
+
+def _claim_domain_id() -> int:
+    global _DOMAIN_LOCK
+    domain, _DOMAIN_LOCK = _lock_free_domain(os.getpid() % 100)  # held until the process exits
+    return domain
 
 
 if 'DZ_SERVO_TEST_DOMAIN' not in os.environ:
@@ -78,3 +81,23 @@ def pytest_collection_modifyitems(config: Any, items: list[Any]) -> None:
     for item in items:
         if item.get_closest_marker('realtime') is not None:
             item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=1))
+
+
+_NEXT_DOMAIN = [0]
+
+
+@pytest.fixture(autouse=True)
+def _private_domain() -> Iterator[int]:
+    """Each test on a domain of its own, taken round-robin, so the nodes and processes of one
+    test never meet another's (a process of a failed test that outlives it for a few seconds
+    once answered the next test's plant). The session's own id stays locked too."""
+    start = int(os.environ['DZ_SERVO_TEST_DOMAIN']) + _NEXT_DOMAIN[0]
+    domain, lock = _lock_free_domain(start)
+    _NEXT_DOMAIN[0] = (domain - int(os.environ['DZ_SERVO_TEST_DOMAIN'])) % 100
+    previous = os.environ['ROS_DOMAIN_ID']
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    try:
+        yield domain
+    finally:
+        os.environ['ROS_DOMAIN_ID'] = previous
+        lock.close()
