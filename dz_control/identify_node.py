@@ -36,7 +36,6 @@ import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
@@ -47,8 +46,7 @@ from dz_control.identification import (DeadZoneFit, SweepRecord, identify, ident
                                        identify_defaults, read_sweep_bag, write_parameter_file)
 from dz_plant.errors import ParameterError
 from dz_plant.plant_node import STATE_QOS
-from dz_plant.ros_params import (declare_schema, overrides_from_mapping, stamp_to_ns,
-                                 undeclared_overrides)
+from dz_plant.ros_params import SchemaNode, stamp_to_ns
 
 __all__ = ['IdentifyNode', 'main']
 
@@ -56,7 +54,7 @@ __all__ = ['IdentifyNode', 'main']
 EXIT_OK, EXIT_FAILED, EXIT_BAD_PARAMETER = 0, 1, 2
 
 
-class IdentifyNode(Node):
+class IdentifyNode(SchemaNode):
     """Blocked-rotor dead-zone identification (see the module docstring).
 
     Args:
@@ -80,14 +78,8 @@ class IdentifyNode(Node):
     def __init__(self, node_name: str = 'identify',
                  parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
                  offline: bool = False, **kwargs: Any) -> None:
-        if isinstance(parameter_overrides, Mapping):
-            parameter_overrides = overrides_from_mapping(parameter_overrides)
         super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
-        specs = identify_defaults()
-        unknown = undeclared_overrides(self, specs)
-        if unknown:
-            raise ParameterError(f'unknown parameter(s): {", ".join(unknown)}')
-        self.config = identify_config(declare_schema(self, specs))
+        self.config = identify_config(self.declare_checked_schema(identify_defaults()))
         # Parameters are read once: a sweep half run with other settings would be meaningless.
         self.add_on_set_parameters_callback(self._refuse_changes)
         self.schedule = self.config.schedule

@@ -36,7 +36,6 @@ import rclpy
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                        ReliabilityPolicy)
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
@@ -44,7 +43,7 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, Q
 
 from dz_control.bag import BagError, BagWriter, header_stamp_ns, typestore
 from dz_plant.errors import ParameterError
-from dz_plant.ros_params import overrides_from_mapping
+from dz_plant.ros_params import SchemaNode
 
 __all__ = ['DEFAULT_TOPICS', 'KNOWN_TYPES', 'Recorder', 'TopicStats', 'main']
 
@@ -136,7 +135,7 @@ def _message_class(msgtype: str) -> Any:
         raise ParameterError(f'topics: message type {msgtype!r} is not installed') from None
 
 
-class Recorder(Node):
+class Recorder(SchemaNode):
     """Record topics into a rosbag2/MCAP bag (see the module docstring).
 
     Parameters (ROS): ``topics`` (names, or ``name:pkg/msg/Type``; unknown types are found by
@@ -161,8 +160,6 @@ class Recorder(Node):
     def __init__(self, node_name: str = 'recorder',
                  parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
                  **kwargs: Any) -> None:
-        if isinstance(parameter_overrides, Mapping):
-            parameter_overrides = overrides_from_mapping(parameter_overrides)
         super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
         p = self._declare_all()
         self.duration_s = float(p['duration_s'])

@@ -117,8 +117,17 @@ class SchemaNode(Node):
         if not isinstance(value, str):
             raise ParameterError(f'{selector} must be a string, got {value!r}')
         specs = specs_for(value)  # raises naming the selector if its value is unknown
+        return value, specs, self.declare_checked_schema(specs, f' for {selector} {value!r}')
+
+    def declare_checked_schema(self, specs: Mapping[str, ParamSpec],
+                               context: str = '') -> dict[str, Any]:
+        """Refuse given parameters the schema does not know, then declare the schema.
+
+        Raises:
+            ParameterError: naming the unknown or refused parameters (``context`` says for
+            what, e.g. `` for model 'pmsm'``).
+        """
         unknown = undeclared_overrides(self, specs)
         if unknown:
-            raise ParameterError(
-                f'unknown parameter(s) for {selector} {value!r}: {", ".join(unknown)}')
-        return value, specs, declare_schema(self, specs)
+            raise ParameterError(f'unknown parameter(s){context}: {", ".join(unknown)}')
+        return declare_schema(self, specs)
