@@ -13,16 +13,16 @@ PACKAGE = 'dz_servo'
 # Each executable is registered twice: the short ROS name (``ros2 run dz_servo plant``) and the
 # ``dz-`` prefixed console script for pip installs. Both call the same ``main``.
 _EXECUTABLES = {
-    'plant': 'dz_plant.plant_node:main',
-    'controller': 'dz_control.controller_node:main',
-    'identify': 'dz_control.identify_node:main',
-    'record': 'dz_control.record_node:main',
-    'fault_injector': 'dz_control.fault_injector:main',
+    'plant': 'dz_plant.ros.plant_node:main',
+    'controller': 'dz_control.ros.controller_node:main',
+    'identify': 'dz_control.ros.identify_node:main',
+    'record': 'dz_control.ros.record_node:main',
+    'fault_injector': 'dz_control.ros.fault_injector:main',
 }
 _TOOLS = {
-    'dz-run': 'dz_control.run:main',
-    'dz-analyze': 'dz_control.analyze:main',
-    'dz-bench': 'dz_control.bench:main',
+    'dz-run': 'dz_control.tools.run:main',
+    'dz-analyze': 'dz_control.tools.analyze:main',
+    'dz-bench': 'dz_control.tools.bench:main',
 }
 _console_scripts = [f'{name} = {target}' for name, target in _EXECUTABLES.items()]
 _console_scripts += [f'dz-{name} = {target}' for name, target in _EXECUTABLES.items()]

@@ -32,14 +32,12 @@ A run whose command stops being finite (diverged) has ``diverged[i] = True`` and
 """
 from __future__ import annotations
 
-import argparse
 import copy
 import dataclasses
 import math
-import sys
 import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -49,7 +47,6 @@ from dz_control.config import build_control_law
 from dz_control.controllers import MeasuredState
 from dz_control.inverse import DeadZoneEstimate, apply_inverse
 from dz_control.metrics import RunningSummary
-from dz_control.scenario import apply_overrides, load_scenario
 from dz_plant.config import build_plant
 from dz_plant.deadzone import DeadZone, deadzone_output
 from dz_plant.errors import ParameterError
@@ -57,8 +54,7 @@ from dz_plant.integrator import DelayBuffer, rk4_step
 from dz_plant.models.base import validate_params
 from dz_plant.sensors import quantize
 
-__all__ = ['BATCH_CONTROLLERS', 'BatchResult', 'Distribution', 'SweepResult', 'main_sweep',
-           'parse_distribution', 'simulate_batch', 'sweep']
+__all__ = ['BATCH_CONTROLLERS', 'BatchResult', 'METRIC_KEYS', 'simulate_batch']
 
 #: Controllers whose ``step`` accepts a leading batch axis.
 BATCH_CONTROLLERS = ('afrc', 'arc', 'pd_gravity', 'pddz')
@@ -383,271 +379,3 @@ def _run(rate_hz: float, sim: Any, model: Any, deadzone: DeadZone, law: Any, ctr
                 (k_samples, count) + np.shape(rows[0])[1:] if rows else (0, count)), 0, 1)
     return BatchResult(n=count, metrics=metrics, diverged=~alive, variations=var, wall_s=wall,
                        samples=k_samples, duration_s=k_samples * dt, traces=trace_out)
-
-
-# -- Monte Carlo ------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Distribution:
-    """A per-run parameter distribution.
-
-    Kinds (``a``, ``b`` their two numbers):
-
-    * ``uniform``: ``U(a, b)`` in the parameter's units;
-    * ``normal``: ``N(a, b^2)`` (mean ``a``, standard deviation ``b``);
-    * ``rel``: ``nominal * (1 + U(a, b))``, e.g. ``rel:-0.2:0.2`` is the nominal value +-20 %;
-    * ``relnormal``: ``nominal * (1 + N(a, b^2))``.
-    """
-
-    kind: str
-    a: float
-    b: float
-
-    KINDS = ('uniform', 'normal', 'rel', 'relnormal')
-
-    def __post_init__(self) -> None:
-        if self.kind not in self.KINDS:
-            raise ParameterError(
-                f'distribution kind must be one of {", ".join(self.KINDS)}, got {self.kind!r}')
-        if not (math.isfinite(self.a) and math.isfinite(self.b)):
-            raise ParameterError(f'distribution {self.kind} needs finite numbers')
-        if self.kind in ('uniform', 'rel') and not self.a <= self.b:
-            raise ParameterError(f'{self.kind}:{self.a}:{self.b} needs low <= high')
-        if self.kind in ('normal', 'relnormal') and self.b < 0.0:
-            raise ParameterError(f'{self.kind} standard deviation must be >= 0, got {self.b}')
-
-    def sample(self, rng: np.random.Generator, n: int, nominal: float) -> NDArray[np.float64]:
-        """``n`` draws; ``nominal`` is the scenario's value (used by the relative kinds)."""
-        if self.kind == 'uniform':
-            return rng.uniform(self.a, self.b, n)
-        if self.kind == 'normal':
-            return rng.normal(self.a, self.b, n)
-        if self.kind == 'rel':
-            return nominal * (1.0 + rng.uniform(self.a, self.b, n))
-        return nominal * (1.0 + rng.normal(self.a, self.b, n))
-
-    def __str__(self) -> str:
-        return f'{self.kind}:{self.a:g}:{self.b:g}'
-
-
-def parse_distribution(text: str) -> Distribution:
-    """Parse ``KIND:A:B`` (``uniform:0.04:0.05``, ``rel:-0.2:0.2``, ``normal:0.045:0.002``)."""
-    parts = text.split(':')
-    if len(parts) != 3:
-        raise ParameterError(f'distribution must be KIND:A:B, got {text!r}')
-    try:
-        a, b = float(parts[1]), float(parts[2])
-    except ValueError:
-        raise ParameterError(f'distribution {text!r}: A and B must be numbers') from None
-    return Distribution(parts[0], a, b)
-
-
-#: Presets of the robustness sweep: parameter groups varied by a relative uniform error.
-PRESETS: dict[str, tuple[str, ...]] = {
-    'deadzone_error': ('controller.deadzone.m_p', 'controller.deadzone.b_p',
-                       'controller.deadzone.m_n', 'controller.deadzone.b_n'),
-    'inertia_error': ('plant.physics.inertia',),
-    'friction_error': ('plant.physics.coulomb_friction', 'plant.physics.static_friction'),
-}
-
-
-@dataclass
-class SweepResult:
-    """A Monte Carlo sweep: the draws, the per-run figures and their distribution.
-
-    Attributes:
-        scenario: Scenario name or file.
-        n: Runs.
-        seed: Seed of the parameter draws (run ``i`` also uses ``sensors.seed + i``).
-        duration_s: Sim time per run (s).
-        distributions: The distributions, by parameter key (as text).
-        draws: Per-run parameter values, ``(n,)`` each.
-        metrics: Per-run figures, ``(n,)`` each (NaN for a diverged run).
-        diverged: ``(n,)`` bool.
-        stats: Per figure: ``median``, ``p5``, ``p95``, ``max``, ``mean`` over the runs that
-            did not diverge.
-        wall_s: Wall-clock time of the batches (s).
-    """
-
-    scenario: str
-    n: int
-    seed: int
-    duration_s: float
-    distributions: dict[str, str]
-    draws: dict[str, NDArray[np.float64]]
-    metrics: dict[str, NDArray[np.float64]]
-    diverged: NDArray[np.bool_]
-    stats: dict[str, dict[str, float]] = field(default_factory=dict)
-    wall_s: float = 0.0
-
-    def to_json(self) -> dict[str, Any]:
-        """JSON-ready summary (per-run arrays included as lists)."""
-        return {
-            'scenario': self.scenario, 'n': self.n, 'seed': self.seed,
-            'duration_s': self.duration_s, 'distributions': self.distributions,
-            'diverged': int(np.count_nonzero(self.diverged)), 'stats': self.stats,
-            'wall_s': self.wall_s,
-            'runs': {'draws': {k: v.tolist() for k, v in self.draws.items()},
-                     'metrics': {k: [None if not math.isfinite(x) else x for x in v.tolist()]
-                                 for k, v in self.metrics.items()}},
-        }
-
-    def table(self) -> str:
-        """The distribution of the figures as a text table."""
-        lines = [f'sweep {self.scenario}: {self.n} runs x {self.duration_s:g} s, seed {self.seed}, '
-                 f'{int(np.count_nonzero(self.diverged))} diverged, {self.wall_s:.1f} s wall']
-        for key, dist in self.distributions.items():
-            lines.append(f'  {key} ~ {dist}')
-        lines.append(f'{"figure":<16}{"median":>12}{"p5":>12}{"p95":>12}{"max":>12}')
-        for key, st in self.stats.items():
-            lines.append(f'{key:<16}' + ''.join(f'{st[c]:>12.4g}'
-                                                for c in ('median', 'p5', 'p95', 'max')))
-        return '\n'.join(lines)
-
-
-def _nominal(sections: Mapping[str, Mapping[str, Any]], key: str) -> float:
-    from dz_control.config import controller_defaults
-    from dz_plant.config import plant_defaults
-    node, _, name = key.partition('.')
-    section = sections.get(node, {})
-    if name in section:
-        return float(section[name])
-    if node == 'plant':
-        specs = plant_defaults(section.get('model', 'pmsm'))
-    else:
-        specs = controller_defaults(section.get('controller', 'afrc'))
-    if name not in specs:
-        raise ParameterError(f'unknown parameter {key}')
-    return float(specs[name].default)
-
-
-def _stats(values: NDArray[np.float64]) -> dict[str, float]:
-    ok = values[np.isfinite(values)]
-    if not ok.size:
-        return {k: math.nan for k in ('median', 'p5', 'p95', 'max', 'mean')}
-    p5, med, p95 = np.percentile(ok, [5.0, 50.0, 95.0])
-    return {'median': float(med), 'p5': float(p5), 'p95': float(p95),
-            'max': float(ok.max()), 'mean': float(ok.mean())}
-
-
-def sweep(scenario: str | Mapping[str, Mapping[str, Any]],
-          distributions: Mapping[str, Distribution | str], n: int, seed: int = 0, *,
-          duration_s: float | None = None, chunk: int = 1000) -> SweepResult:
-    """Monte Carlo of a scenario over parameter distributions, through :func:`simulate_batch`.
-
-    Args:
-        scenario: Scenario name/path, or its sections (``{'plant': {...}, 'controller': {...},
-            'run': {...}}``, e.g. after overrides).
-        distributions: Per parameter key (``plant.physics.inertia``,
-            ``controller.deadzone.m_p``...), a :class:`Distribution` or its text.
-        n: Number of runs, >= 1.
-        seed: Seed of the parameter draws; keys are drawn in sorted order, so a sweep is
-            reproducible from ``(scenario, distributions, n, seed)``.
-        duration_s: Sim time per run (s); default the scenario's ``run.duration_s`` (10 s).
-        chunk: Runs per batch (bounds the memory; the draws do not depend on it).
-
-    Returns:
-        The draws, per-run figures and their distribution (median, p5, p95, max).
-    """
-    name = scenario if isinstance(scenario, str) else '<sections>'
-    sections = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    if n < 1:
-        raise ParameterError(f'sweep needs n >= 1, got {n}')
-    if chunk < 1:
-        raise ParameterError(f'chunk must be >= 1, got {chunk}')
-    if duration_s is None:
-        duration_s = float(sections.get('run', {}).get('duration_s', 10.0))
-    if not (math.isfinite(duration_s) and duration_s > 0.0):
-        raise ParameterError(f'duration must be > 0, got {duration_s}')
-    dists = {k: parse_distribution(v) if isinstance(v, str) else v
-             for k, v in distributions.items()}
-    rng = np.random.default_rng(seed)
-    draws = {key: dists[key].sample(rng, n, _nominal(sections, key)) for key in sorted(dists)}
-    plant = dict(sections.get('plant', {}))
-    base_seed = int(plant.get('sensors.seed', 0))
-    metrics: dict[str, list[NDArray[np.float64]]] = {k: [] for k in METRIC_KEYS}
-    diverged: list[NDArray[np.bool_]] = []
-    wall = 0.0
-    for lo in range(0, n, chunk):
-        hi = min(n, lo + chunk)
-        var = {k: v[lo:hi] for k, v in draws.items()}
-        var.setdefault('plant.sensors.seed', np.arange(lo, hi, dtype=float) + base_seed)
-        res = simulate_batch(plant, sections.get('controller', {}), duration_s, var)
-        wall += res.wall_s
-        for k in METRIC_KEYS:
-            metrics[k].append(res.metrics[k])
-        diverged.append(res.diverged)
-    out = SweepResult(scenario=name, n=n, seed=seed, duration_s=duration_s,
-                      distributions={k: str(dists[k]) for k in sorted(dists)}, draws=draws,
-                      metrics={k: np.concatenate(v) for k, v in metrics.items()},
-                      diverged=np.concatenate(diverged), wall_s=wall)
-    out.stats = {k: _stats(v) for k, v in out.metrics.items()}
-    return out
-
-
-def _sweep_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog='dz-run sweep',
-        description='Monte Carlo of a scenario over parameter distributions (offline, no ROS): '
-                    'N runs vectorized by the batch engine; prints the distribution of the '
-                    'tracking RMSE and the other run figures (median, p5, p95, max).')
-    p.add_argument('scenario', nargs='?', default='pmsm', help='scenario name or file (pmsm)')
-    p.add_argument('-n', '--runs', type=int, default=1000, help='number of runs (1000)')
-    p.add_argument('--seed', type=int, default=0, help='seed of the parameter draws (0)')
-    p.add_argument('--duration', type=float, default=None,
-                   help='sim time per run (s); default the scenario run.duration_s')
-    p.add_argument('--controller', default=None, help='override the controller (afrc, arc, ...)')
-    p.add_argument('--inverse', default=None, help='override the inverse (none, nonsmooth, smooth)')
-    p.add_argument('--set', action='append', metavar='NODE.PARAM=VALUE',
-                   help='override a parameter of the plant/controller/run section (repeatable)')
-    p.add_argument('--vary', action='append', metavar='KEY=KIND:A:B',
-                   help='a parameter distribution, e.g. plant.physics.inertia=rel:-0.2:0.2 or '
-                        'controller.deadzone.b_p=uniform:0.06:0.1; kinds uniform, normal, rel '
-                        '(nominal*(1+U(A,B))), relnormal (repeatable)')
-    for preset, keys in PRESETS.items():
-        p.add_argument(f'--{preset.replace("_", "-")}', type=float, default=None,
-                       metavar='FRAC', help=f'relative uniform error +-FRAC on {", ".join(keys)}')
-    p.add_argument('--chunk', type=int, default=1000, help='runs per batch (1000)')
-    p.add_argument('--json', default=None, metavar='PATH', help='write the result as JSON')
-    return p
-
-
-def main_sweep(argv: Sequence[str] | None = None) -> int:
-    """``dz-run sweep`` (arguments after ``sweep``): see ``dz-run sweep --help``.
-
-    ``argv``: ``[SCENARIO] [-n N] [--seed S] [--duration T] [--controller C] [--inverse I]
-    [--set NODE.PARAM=VALUE]... [--vary KEY=KIND:A:B]... [--deadzone-error F]
-    [--inertia-error F] [--friction-error F] [--chunk M] [--json PATH]``. With no distribution
-    given, ``--deadzone-error 0.2`` is used (the estimates +-20 %). Returns the exit code
-    (0, or 2 for invalid parameters, reported on stderr).
-    """
-    from dz_control.run import write_json_atomic
-    args = _sweep_parser().parse_args(argv)
-    try:
-        sections = {k: dict(v) for k, v in load_scenario(args.scenario).items()}
-        apply_overrides(sections, controller=args.controller, inverse=args.inverse,
-                        sets=args.set or [])
-        dists: dict[str, Distribution] = {}
-        for preset, keys in PRESETS.items():
-            frac = getattr(args, preset)
-            if frac is not None:
-                for key in keys:
-                    dists[key] = Distribution('rel', -frac, frac)
-        for item in args.vary or []:
-            key, sep, spec = item.partition('=')
-            if not sep:
-                raise ParameterError(f'--vary expects KEY=KIND:A:B, got {item!r}')
-            dists[key] = parse_distribution(spec)
-        if not dists:
-            dists = {k: Distribution('rel', -0.2, 0.2) for k in PRESETS['deadzone_error']}
-        result = sweep(sections, dists, args.runs, args.seed, duration_s=args.duration,
-                       chunk=args.chunk)
-    except ParameterError as err:
-        print(f'dz-run sweep: {err}', file=sys.stderr)
-        return 2
-    result.scenario = args.scenario
-    print(result.table())
-    if args.json:
-        write_json_atomic(args.json, result.to_json())
-        print(f'wrote {args.json}')
-    return 0

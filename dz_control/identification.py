@@ -29,14 +29,13 @@ Fit method (the decisions the paper leaves open):
   (Feder 1975); the unit tests check the coverage over 100 seeded trials. Intervals are marginal;
   :meth:`DeadZoneFit.interval` also gives Bonferroni-simultaneous ones (all four at once).
 
-No rclpy here: the node (:mod:`dz_control.identify_node`), the offline bag path and the tests
+No rclpy here: the node (:mod:`dz_control.ros.identify_node`), the offline bag path and the tests
 all call these functions.
 """
 from __future__ import annotations
 
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, stats
 
 from dz_control.errors import IdentificationError
+from dz_control.fileio import write_text_atomic
 from dz_control.inverse import DeadZoneEstimate
 from dz_plant.config import ParamSpec, resolve
 from dz_plant.errors import ParameterError
@@ -856,20 +856,7 @@ def write_parameter_file(path: str | os.PathLike[str], fit: DeadZoneFit,
     directory = path.parent if str(path.parent) else Path('.')
     if not directory.is_dir():
         raise ParameterError(f'output directory {directory} does not exist')
-    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=directory)
-    try:
-        with os.fdopen(fd, 'w', encoding='utf-8') as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_text_atomic(path, text, make_parents=False)
     return path
 
 

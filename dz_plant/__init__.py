@@ -1,7 +1,7 @@
 """dz_plant: the servo-drive plant emulator (pure NumPy core plus the ROS 2 plant node).
 
 The core (dead-zone, models, integrator, sensors, simulator) has no rclpy import; only
-:mod:`dz_plant.plant_node` uses ROS.
+:mod:`dz_plant.ros.plant_node` uses ROS.
 """
 from __future__ import annotations
 

@@ -100,7 +100,7 @@ run() {
     up "$NAME"
     "$PY" - "$WORK/params.yaml" "$duration" <<'EOF'
 import sys
-from dz_control.run import _write_params_file
+from dz_control.tools.run import _write_params_file
 from dz_control.scenario import load_scenario
 s = load_scenario('pmsm')
 s['plant'].update(clock_mode='realtime', duration_s=float(sys.argv[2]), min_subscribers=2,
@@ -112,14 +112,14 @@ EOF
     # "$0 exec" execs into ip netns exec, which execs the program: $! is the node's pid.
     if awk "BEGIN { exit !($delay > 0) }"; then
         remap=(-r drive/command:=drive/command_raw)
-        "$0" exec b "$NAME" "$PY" -m dz_control.fault_injector --ros-args -p delay_rate:=1.0 \
+        "$0" exec b "$NAME" "$PY" -m dz_control.ros.fault_injector --ros-args -p delay_rate:=1.0 \
             -p "delay_ms:=$delay" >"$WORK/injector.log" 2>&1 &
         PIDS+=($!)
     fi
-    "$0" exec b "$NAME" "$PY" -m dz_control.controller_node --ros-args --params-file \
+    "$0" exec b "$NAME" "$PY" -m dz_control.ros.controller_node --ros-args --params-file \
         "$WORK/params.yaml" "${remap[@]}" >"$WORK/controller.log" 2>&1 &
     PIDS+=($!)
-    "$0" exec a "$NAME" "$PY" -m dz_plant.plant_node --ros-args --params-file \
+    "$0" exec a "$NAME" "$PY" -m dz_plant.ros.plant_node --ros-args --params-file \
         "$WORK/params.yaml" >"$WORK/plant.log" 2>&1 &
     PIDS+=($!)
     local probe_out=${out:-$WORK/figures.json}

@@ -27,8 +27,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from dz_plant.plant_node import STATE_QOS
-from dz_plant.ros_params import stamp_to_ns
+from dz_plant.ros.qos import STATE_QOS
+from dz_plant.ros.qos import stamp_to_ns
 
 
 def main() -> int:

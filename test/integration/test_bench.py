@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from dz_control.bench import main
+from dz_control.tools.bench import main
 
 REQUIRED = {
     'realtime': ('rate_hz', 'jitter_p50_us', 'jitter_p99_us', 'jitter_max_us', 'latency_p50_us',

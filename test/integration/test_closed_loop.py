@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dz_control.run import run_scenario, select_controller
+from dz_control.ros.compose import run_scenario
+from dz_control.scenario import select_controller
 from dz_control.scenario import load_scenario
 
 
@@ -54,7 +55,7 @@ def test_dz_run_main_writes_summary_json_and_bag(tmp_path):
     import json
 
     from dz_control.analysis import compute_metrics, load_run
-    from dz_control.run import SUMMARY_KEYS, main
+    from dz_control.tools.run import SUMMARY_KEYS, main
     out = tmp_path / 'run'
     assert main(['pmsm', '--duration', '0.5', '--out', str(out), '--json',
                  str(tmp_path / 's.json')]) == 0
@@ -74,7 +75,7 @@ def test_dz_run_main_writes_summary_json_and_bag(tmp_path):
     (['pmsm', '--controller', 'lqr', '--no-record'], 2),
 ])
 def test_dz_run_bad_parameters_exit_2(argv, code, capsys):
-    from dz_control.run import main
+    from dz_control.tools.run import main
     assert main(argv) == code
     assert 'invalid parameter' in capsys.readouterr().err
 
@@ -83,7 +84,7 @@ def test_dz_run_bad_parameters_exit_2(argv, code, capsys):
 def test_dz_run_identify_then_run(tmp_path):
     import json
 
-    from dz_control.run import main
+    from dz_control.tools.run import main
     assert main(['pmsm', '--identify', '--duration', '0.5', '--out', str(tmp_path / 'r'),
                  '--json', str(tmp_path / 's.json')]) == 0
     s = json.loads((tmp_path / 's.json').read_text())

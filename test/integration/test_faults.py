@@ -28,13 +28,14 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from dz_control.bag import BagReader
-from dz_control.controller_node import ControllerNode
-from dz_control.fault_injector import FaultConfig, FaultInjector, FaultPlan
-from dz_control.loop import DirectSpinner, hot_subscriptions
-from dz_control.run import _write_params_file
+from dz_control.ros.controller_node import ControllerNode
+from dz_control.ros.fault_injector import FaultConfig, FaultInjector, FaultPlan
+from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
+from dz_control.ros.compose import write_params_file
 from dz_control.scenario import load_scenario
-from dz_plant.plant_node import STATE_QOS, PlantNode
-from dz_plant.ros_params import ns_to_stamp, stamp_to_ns
+from dz_plant.ros.plant_node import PlantNode
+from dz_plant.ros.qos import STATE_QOS
+from dz_plant.ros.qos import ns_to_stamp, stamp_to_ns
 
 from .conftest import spin_until
 
@@ -74,7 +75,7 @@ def write_params(path: Path, *, duration_s: float = 0.0, clock_mode: str = 'real
     sections['plant'].update(clock_mode=clock_mode, duration_s=duration_s,
                              **COURTEOUS.get('plant', {}), **(plant or {}))
     sections['controller'].update(**COURTEOUS.get('controller', {}), **(controller or {}))
-    _write_params_file(path, sections)
+    write_params_file(path, sections)
     return path
 
 
@@ -230,7 +231,7 @@ def _recorder_report(path: Path) -> dict[str, Any]:
 
 def recorder_proc(tmp_path: Path, name: str = 'bag', log: str = 'rec.log') -> Proc:
     """The record executable on the three 2 kHz topics and diagnostics, in its own process."""
-    return Proc('dz_control.record_node', tmp_path / log, None, (
+    return Proc('dz_control.ros.record_node', tmp_path / log, None, (
         '-p', f'output_dir:={tmp_path}', '-p', f'bag_name:={name}',
         '-p', 'topics:=[joint_states, drive/command, controller/analysis, diagnostics]'))
 
@@ -245,8 +246,8 @@ def test_controller_killed_watchdog_recorder_gap_and_restart(context, tmp_path):
                                                       'min_subscribers': 2})
     probe = Probe(context, analysis=False)
     rec = recorder_proc(tmp_path)
-    plant = Proc('dz_plant.plant_node', tmp_path / 'plant.log', params)
-    ctrl = Proc('dz_control.controller_node', tmp_path / 'ctrl1.log', params)
+    plant = Proc('dz_plant.ros.plant_node', tmp_path / 'plant.log', params)
+    ctrl = Proc('dz_control.ros.controller_node', tmp_path / 'ctrl1.log', params)
     ctrl2 = None
 
     def step() -> int:
@@ -263,7 +264,7 @@ def test_controller_killed_watchdog_recorder_gap_and_restart(context, tmp_path):
         assert off['_message'] == 'torque off: command timeout' and off['_level'] == '1'
         probe.spin_for(1.0)  # the gap
         restart_ns = time.time_ns()
-        ctrl2 = Proc('dz_control.controller_node', tmp_path / 'ctrl2.log', params)
+        ctrl2 = Proc('dz_control.ros.controller_node', tmp_path / 'ctrl2.log', params)
         k0 = step()
         assert probe.spin_until(lambda: step() > k0 + 8000
                                 and probe.plant[-1]['watchdog'] == 'ok', 60.0)
@@ -349,7 +350,7 @@ def test_plant_killed_dz_run_fails_cleanly_bag_complete_to_the_kill(context, tmp
     a clear message within seconds, the bag is closed and holds every state up to the kill, and
     every command answers a recorded state (no stale or invented commands)."""
     out = tmp_path / 'bag'
-    run = subprocess.Popen([sys.executable, '-m', 'dz_control.run', 'pmsm', '--clock-mode',
+    run = subprocess.Popen([sys.executable, '-m', 'dz_control.tools.run', 'pmsm', '--clock-mode',
                             'realtime', '--duration', '60', '--out', str(out),
                             *courteous_sets()],
                            env=env(), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -359,7 +360,7 @@ def test_plant_killed_dz_run_fails_cleanly_bag_complete_to_the_kill(context, tmp
         assert probe.spin_until(lambda: len(probe.errors) > 3000 or run.poll() is not None,
                                 60.0), 'the loop did not start'
         assert run.poll() is None, run.communicate()
-        plants = [pid for pid, cmd in _children(run.pid) if 'dz_plant.plant_node' in cmd]
+        plants = [pid for pid, cmd in _children(run.pid) if 'dz_plant.ros.plant_node' in cmd]
         assert len(plants) == 1, _children(run.pid)
         kill_ns = time.time_ns()
         os.kill(plants[0], signal.SIGKILL)
@@ -520,8 +521,8 @@ def _faulty_loop(tmp_path: Path, context: Any, faults: dict[str, Any], duration_
     for key, value in faults.items():
         args += ['-p', f'{key}:={value}']
     probe = Probe(context)
-    procs = [Proc('dz_control.fault_injector', tmp_path / f'inj{tag}.log', None, tuple(args)),
-             Proc('dz_control.controller_node', tmp_path / f'ctrl{tag}.log', params,
+    procs = [Proc('dz_control.ros.fault_injector', tmp_path / f'inj{tag}.log', None, tuple(args)),
+             Proc('dz_control.ros.controller_node', tmp_path / f'ctrl{tag}.log', params,
                   ('-r', 'drive/command:=drive/command_raw'))]
     try:
         # The plant starts ticking once the controller is there: first match the probe's
@@ -529,7 +530,7 @@ def _faulty_loop(tmp_path: Path, context: Any, faults: dict[str, Any], duration_
         analysis_sub = next(s for s in probe.node.subscriptions
                             if s.topic_name.endswith('controller/analysis'))
         assert probe.spin_until(lambda: analysis_sub.get_publisher_count() > 0, 40.0)
-        procs.append(Proc('dz_plant.plant_node', tmp_path / f'plant{tag}.log', params))
+        procs.append(Proc('dz_plant.ros.plant_node', tmp_path / f'plant{tag}.log', params))
         assert probe.spin_until(lambda: probe.final_plant() is not None,
                                 duration_s * 4 + 40.0), procs[2].text()[-2000:]
         final = probe.final_plant()
@@ -727,7 +728,7 @@ def test_realtime_plant_counts_duplicates_and_ignores_future_stamps(context, tmp
 
     node.create_subscription(JointState, 'joint_states', on_state, STATE_QOS)
     probe = Probe(context, extra_nodes=(node,))
-    plant = Proc('dz_plant.plant_node', tmp_path / 'plant.log', params)
+    plant = Proc('dz_plant.ros.plant_node', tmp_path / 'plant.log', params)
     try:
         assert probe.spin_until(lambda: state['sent'] > 2000, 40.0), plant.text()[-2000:]
         state['dup'] = False
@@ -857,7 +858,7 @@ def test_disk_full_ends_the_run_with_a_clear_error(tmp_path):
     _mount_tmpfs(mnt, 'size=1m')
     try:
         out = mnt / 'bag'
-        proc = subprocess.run([sys.executable, '-m', 'dz_control.run', 'pmsm', '--duration',
+        proc = subprocess.run([sys.executable, '-m', 'dz_control.tools.run', 'pmsm', '--duration',
                                '60', '--out', str(out)], env=env(), cwd=ROOT,
                               capture_output=True, text=True, timeout=100)
         assert proc.returncode == 1, (proc.stdout[-2000:], proc.stderr[-2000:])
@@ -881,7 +882,7 @@ def test_disk_full_ends_the_run_with_a_clear_error(tmp_path):
 def test_disk_full_stops_the_recorder_executable_with_exit_1(context, tmp_path):
     mnt = tmp_path / 'small'
     _mount_tmpfs(mnt, 'size=1m')
-    rec = Proc('dz_control.record_node', tmp_path / 'rec.log', None, (
+    rec = Proc('dz_control.ros.record_node', tmp_path / 'rec.log', None, (
         '-p', f'output_dir:={mnt}', '-p', 'bag_name:=full', '-p', 'topics:=[joint_states]',
         '-p', 'compression:=none', '-p', 'chunk_interval_s:=0.05'))
     node = Node('full_pub', context=context)
@@ -920,14 +921,14 @@ def test_unwritable_directory_fails_before_the_run(tmp_path):
         ro.chmod(0o555)
     try:
         start = time.monotonic()
-        proc = subprocess.run([sys.executable, '-m', 'dz_control.run', 'pmsm', '--duration',
+        proc = subprocess.run([sys.executable, '-m', 'dz_control.tools.run', 'pmsm', '--duration',
                                '5', '--out', str(ro / 'bag')], env=env(), cwd=ROOT,
                               capture_output=True, text=True, timeout=50)
         wall = time.monotonic() - start
         assert proc.returncode == 1, proc.stderr
         assert f'Cannot create bag directory {ro / "bag"}' in proc.stderr, proc.stderr
         assert 'tracking RMSE' not in proc.stdout  # it failed before running, not after
-        rec = subprocess.run([sys.executable, '-m', 'dz_control.record_node', '--ros-args',
+        rec = subprocess.run([sys.executable, '-m', 'dz_control.ros.record_node', '--ros-args',
                               '-p', f'output_dir:={ro}', '-p', 'bag_name:=b'], env=env(),
                              cwd=ROOT, capture_output=True, text=True, timeout=30)
         assert rec.returncode == 2 and f'{ro / "b"}' in rec.stderr, rec.stderr
@@ -941,7 +942,7 @@ def test_unwritable_directory_fails_before_the_run(tmp_path):
 
 @pytest.mark.timeout(60)
 def test_sigkilled_recorder_loses_at_most_the_last_chunk(context, tmp_path):
-    rec = Proc('dz_control.record_node', tmp_path / 'rec.log', None, (
+    rec = Proc('dz_control.ros.record_node', tmp_path / 'rec.log', None, (
         '-p', f'output_dir:={tmp_path}', '-p', 'bag_name:=killed',
         '-p', 'topics:=[joint_states]', '-p', 'chunk_interval_s:=0.5'))
     node = Node('kill_pub', context=context)

@@ -16,11 +16,11 @@ import yaml
 from rclpy.executors import SingleThreadedExecutor
 
 from dz_control.identification import PARAMETER_NAMES
-from dz_control.identify_node import IdentifyNode, main
-from dz_control.record_node import Recorder
+from dz_control.ros.identify_node import IdentifyNode, main
+from dz_control.ros.record_node import Recorder
 from dz_control.scenario import load_scenario
 from dz_plant.errors import ParameterError
-from dz_plant.plant_node import PlantNode
+from dz_plant.ros.plant_node import PlantNode
 
 from .conftest import spin_until
 

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from rclpy.parameter import Parameter
 
-from dz_control.controller_node import ControllerNode
-from dz_plant.plant_node import PlantNode
+from dz_control.ros.controller_node import ControllerNode
+from dz_plant.ros.plant_node import PlantNode
 
 
 def test_controller_gains_and_estimates_are_live(context):

@@ -18,9 +18,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
-from dz_control.loop import DirectSpinner, hot_subscriptions
+from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_plant.errors import ParameterError
-from dz_plant.plant_node import STATE_QOS, PlantNode
+from dz_plant.ros.plant_node import PlantNode
+from dz_plant.ros.qos import STATE_QOS
 
 from .conftest import spin_until
 
@@ -125,7 +126,7 @@ def test_lockstep_missing_command_times_out(context):
 
 def _plant_process(*params: str) -> subprocess.Popen:
     """The plant executable in its own process, as deployed (no GIL shared with the test)."""
-    args = [sys.executable, '-m', 'dz_plant.plant_node', '--ros-args', '-p',
+    args = [sys.executable, '-m', 'dz_plant.ros.plant_node', '--ros-args', '-p',
             'clock_mode:=realtime']
     for p in params:
         args += ['-p', p]
@@ -270,7 +271,7 @@ def test_executable_exits_nonzero_on_bad_parameter(tmp_path):
     params = tmp_path / 'bad.yaml'
     params.write_text('plant:\n  ros__parameters:\n    deadzone.m_p: -3.0\n')
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.run([sys.executable, '-m', 'dz_plant.plant_node', '--ros-args',
+    proc = subprocess.run([sys.executable, '-m', 'dz_plant.ros.plant_node', '--ros-args',
                            '--params-file', str(params)], capture_output=True, text=True,
                           timeout=60, env=env)
     assert proc.returncode == 2, proc.stderr

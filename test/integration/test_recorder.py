@@ -19,8 +19,8 @@ from sensor_msgs.msg import JointState
 from dz_control import metrics
 from dz_control.analysis import compute_metrics, load_run
 from dz_control.bag import BagReader
-from dz_control.record_node import Recorder
-from dz_plant.plant_node import STATE_QOS
+from dz_control.ros.record_node import Recorder
+from dz_plant.ros.qos import STATE_QOS
 
 from .conftest import spin_until
 
@@ -76,9 +76,9 @@ def test_recorder_counts_and_reports_a_missing_stamp(context, tmp_path):
 
 
 def test_recorder_with_plant_and_controller_in_lockstep(context, tmp_path):
-    from dz_control.controller_node import ControllerNode
+    from dz_control.ros.controller_node import ControllerNode
     from dz_control.scenario import load_scenario
-    from dz_plant.plant_node import PlantNode
+    from dz_plant.ros.plant_node import PlantNode
 
     sections = load_scenario('pmsm')
     plant_params = dict(sections['plant'], clock_mode='lockstep', duration_s=1.0)
@@ -136,7 +136,7 @@ _PUBLISH_WHILE = 1.5
 def test_signal_closes_the_recorder_subprocess_cleanly(context, tmp_path, sig):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
-        [sys.executable, '-c', 'import sys; from dz_control.record_node import main; '
+        [sys.executable, '-c', 'import sys; from dz_control.ros.record_node import main; '
          'sys.exit(main())', '--ros-args', '-p', f'output_dir:={tmp_path}',
          '-p', 'bag_name:=sig', '-p', 'topics:=[joint_states]'],
         env=env, cwd=ROOT, stderr=subprocess.PIPE)
@@ -171,7 +171,7 @@ def test_signal_closes_the_recorder_subprocess_cleanly(context, tmp_path, sig):
 def test_replay_republishes_a_recorded_bag(context, tmp_path):
     import threading
 
-    from dz_control.analyze import replay
+    from dz_control.ros.replay import replay
     from test.unit.synthetic_run import write_run
 
     syn = write_run(tmp_path / 'src', duration_s=0.25)
@@ -206,7 +206,7 @@ def test_recorder_throughput_benchmark(context, tmp_path, rate_hz, pub_depth, ca
                      reliability=ReliabilityPolicy.RELIABLE)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
-        [sys.executable, '-c', 'import sys; from dz_control.record_node import main; '
+        [sys.executable, '-c', 'import sys; from dz_control.ros.record_node import main; '
          'sys.exit(main())', '--ros-args', '-p', f'output_dir:={tmp_path}', '-p', 'bag_name:=b',
          '-p', f'rate_hz:={rate_hz}',
          '-p', 'topics:=[joint_states, drive/command, controller/analysis]'],

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from dz_control.reproduce import CASES, DELTAS, Case, reproduce, run_case
+from dz_control.tools.reproduce import CASES, DELTAS, Case, reproduce, run_case
 from dz_control.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]

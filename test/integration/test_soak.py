@@ -21,16 +21,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dz_control.procfs import rss_mb
+
 from .test_faults import PERIOD_NS, Probe, Proc, _recorder_report, bag_columns, write_params
 
 _RSS_GROWTH_MB = 20.0
-
-
-def _rss_mb(pid: int) -> float:
-    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
-        if line.startswith('VmRSS:'):
-            return int(line.split()[1]) / 1024.0
-    return float('nan')
 
 
 @pytest.mark.soak
@@ -41,11 +36,11 @@ def test_realtime_soak(context, tmp_path):
                           plant={'min_subscribers': 2})
     probe = Probe(context, analysis=False)
     procs = {
-        'recorder': Proc('dz_control.record_node', tmp_path / 'rec.log', None, (
+        'recorder': Proc('dz_control.ros.record_node', tmp_path / 'rec.log', None, (
             '-p', f'output_dir:={tmp_path}', '-p', 'bag_name:=soak',
             '-p', 'topics:=[joint_states, drive/command, controller/analysis, diagnostics]')),
-        'controller': Proc('dz_control.controller_node', tmp_path / 'ctrl.log', params),
-        'plant': Proc('dz_plant.plant_node', tmp_path / 'plant.log', params),
+        'controller': Proc('dz_control.ros.controller_node', tmp_path / 'ctrl.log', params),
+        'plant': Proc('dz_plant.ros.plant_node', tmp_path / 'plant.log', params),
     }
     rss: dict[str, list[tuple[float, float]]] = {name: [] for name in procs}
     start = time.monotonic()
@@ -58,7 +53,7 @@ def test_realtime_soak(context, tmp_path):
             if time.monotonic() >= next_sample:
                 for name, p in procs.items():
                     if p.popen.poll() is None:
-                        rss[name].append((time.monotonic() - start, _rss_mb(p.pid)))
+                        rss[name].append((time.monotonic() - start, rss_mb(p.pid)))
                 next_sample += 5.0
             probe.spin_for(0.5)
         final = probe.final_plant()

@@ -13,7 +13,7 @@ from rosbags.highlevel import AnyReader
 
 from dz_control import metrics
 from dz_control.analysis import _zoh_rmse, aligned_columns, compute_metrics, load_run
-from dz_control.analyze import format_table, main
+from dz_control.tools.analyze import format_table, main
 
 from .synthetic_run import LATENCY_NS, PERIOD_NS, RATE_HZ, write_run
 

@@ -7,14 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from dz_control.batch import (Distribution, main_sweep, parse_distribution, simulate_batch,
+from dz_control.tools.sweep import main as main_sweep
+from dz_control.batch import simulate_batch
+from dz_control.sweep import (Distribution, parse_distribution,
                               sweep)
 from dz_control.controllers import MeasuredState
 from dz_control.controllers.adaptive import AFRC, ARC, AdaptiveRobustGains
 from dz_control.controllers.pd import PDDZ, PDGravity
 from dz_control.metrics import RunningSummary, summarize
 from dz_control.reference import ReferenceSample
-from dz_control.run import select_controller
+from dz_control.scenario import select_controller
 from dz_control.scenario import load_scenario, simulate
 from dz_plant.errors import ParameterError
 from dz_plant.models import make_model

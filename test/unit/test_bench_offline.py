@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dz_control.bench_offline import bench_batch, bench_single_run, bench_variations
+from dz_control.tools.bench.offline import bench_batch, bench_single_run, bench_variations
 
 
 @pytest.mark.perf

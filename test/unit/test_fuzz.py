@@ -34,12 +34,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from dz_control.config import build_control_law, controller_defaults
-from dz_control.controller_node import ControllerNode
+from dz_control.ros.controller_node import ControllerNode
 from dz_control.scenario import load_scenario
 from dz_plant.config import build_plant, plant_defaults
 from dz_plant.errors import ParameterError
-from dz_plant.plant_node import STATE_QOS, PlantNode
-from dz_plant.ros_params import ns_to_stamp, stamp_to_ns
+from dz_plant.ros.plant_node import PlantNode
+from dz_plant.ros.qos import STATE_QOS
+from dz_plant.ros.qos import ns_to_stamp, stamp_to_ns
 from dz_plant.sensors import Dac, SensorConfig
 from ..conftest import spin_until
 
@@ -283,7 +284,7 @@ def test_bad_parameter_file_stops_the_executable_naming_it(tmp_path, section, ke
     body[section]['ros__parameters'][key] = value
     path = tmp_path / 'bad.yaml'
     path.write_text(yaml.safe_dump(body))
-    module = 'dz_plant.plant_node' if section == 'plant' else 'dz_control.controller_node'
+    module = 'dz_plant.ros.plant_node' if section == 'plant' else 'dz_control.ros.controller_node'
     proc = subprocess.run([sys.executable, '-m', module, '--ros-args', '--params-file',
                            str(path)], capture_output=True, text=True, timeout=60,
                           env=dict(os.environ, PYTHONPATH=str(ROOT)))

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from dz_control.run import select_controller
+from dz_control.scenario import select_controller
 from dz_control.scenario import load_scenario
 
 
@@ -34,7 +34,7 @@ def test_unknown_controller_is_named():
 def test_analysis_names_are_unique_for_every_controller(scenario):
     """A reader keys controller/analysis by name: a duplicated name would mix two signals."""
     from dz_control.config import build_control_law
-    from dz_control.controller_node import analysis_names
+    from dz_control.ros.controller_node import analysis_names
     law, _ = build_control_law(load_scenario(scenario)['controller'])
     model = law.controller.model
     out = law.compute(0.0, [0.01] * len(model.joint_names), [0.0] * len(model.joint_names), 5e-4)

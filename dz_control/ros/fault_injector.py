@@ -40,10 +40,10 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
-from dz_control.loop import DirectSpinner
+from dz_control.ros.spinner import DirectSpinner
 from dz_plant.errors import ParameterError
-from dz_plant.plant_node import STATE_QOS
-from dz_plant.ros_params import SchemaNode
+from dz_plant.ros.qos import STATE_QOS
+from dz_plant.ros.params import SchemaNode
 
 __all__ = ['FaultAction', 'FaultConfig', 'FaultInjector', 'FaultPlan', 'main']
 

@@ -43,7 +43,7 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, Q
 
 from dz_control.bag import BagError, BagWriter, header_stamp_ns, typestore
 from dz_plant.errors import ParameterError
-from dz_plant.ros_params import SchemaNode
+from dz_plant.ros.params import SchemaNode
 
 __all__ = ['DEFAULT_TOPICS', 'KNOWN_TYPES', 'Recorder', 'TopicStats', 'main']
 

@@ -10,7 +10,7 @@
 Each figure is the median over ``repeats`` runs in this process with its min and max. Wall
 time is ``time.perf_counter`` around the loop alone (parameter building and validation
 included for the batch, the scenario file read excluded). Run as
-``python -m dz_control.bench_offline [--repeats R] [--json PATH]``.
+``python -m dz_control.tools.bench_offline [--repeats R] [--json PATH]``.
 """
 from __future__ import annotations
 
@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from dz_control.batch import PRESETS, Distribution, simulate_batch
+from dz_control.batch import simulate_batch
+from dz_control.sweep import PRESETS, Distribution, nominal_value
 from dz_control.scenario import load_scenario, simulate
 
 __all__ = ['BATCH_TARGET', 'SINGLE_RUN_TARGET', 'bench_batch', 'bench_single_run', 'main']
@@ -62,12 +63,11 @@ def bench_single_run(repeats: int = 3, duration_s: float = 10.0,
 
 def bench_variations(n: int, seed: int = 0, scenario: str = 'pmsm') -> dict[str, np.ndarray]:
     """The benchmark's per-run variations: each of the sweep presets' parameters +-20 %."""
-    from dz_control.batch import _nominal
     sections = load_scenario(scenario)
     rng = np.random.default_rng(seed)
     keys = sorted(k for group in PRESETS.values() for k in group)
     dist = Distribution('rel', -0.2, 0.2)
-    return {k: dist.sample(rng, n, _nominal(sections, k)) for k in keys}
+    return {k: dist.sample(rng, n, nominal_value(sections, k)) for k in keys}
 
 
 def bench_batch(ns: Sequence[int] = (1, 100, 1000), repeats: int = 3, duration_s: float = 10.0,
@@ -101,7 +101,7 @@ def bench_batch(ns: Sequence[int] = (1, 100, 1000), repeats: int = 3, duration_s
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the offline figures (and write them as JSON with ``--json PATH``)."""
-    p = argparse.ArgumentParser(prog='python -m dz_control.bench_offline',
+    p = argparse.ArgumentParser(prog='python -m dz_control.tools.bench_offline',
                                 description='Offline speed of the pure core (issue 7).')
     p.add_argument('--repeats', type=int, default=3)
     p.add_argument('--duration', type=float, default=10.0, help='sim time per run (s)')
@@ -119,7 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'batch target {BATCH_TARGET:g} run-s/s at N = {batch["batch_n"]}: '
           f'{"met" if batch["met"] else "missed"}')
     if args.json:
-        from dz_control.run import write_json_atomic
+        from dz_control.fileio import write_json_atomic
         write_json_atomic(args.json, {'offline': {
             'single_run_realtime_factor': f, 'batch_run_seconds_per_s':
                 batch['batch_run_seconds_per_s'], 'batch_by_n': batch['batch_by_n']}})

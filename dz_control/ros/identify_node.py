@@ -45,8 +45,9 @@ from dz_control.errors import IdentificationError
 from dz_control.identification import (DeadZoneFit, SweepRecord, identify, identify_config,
                                        identify_defaults, read_sweep_bag, write_parameter_file)
 from dz_plant.errors import ParameterError
-from dz_plant.plant_node import STATE_QOS
-from dz_plant.ros_params import SchemaNode, stamp_to_ns
+from dz_plant.ros.qos import STATE_QOS
+from dz_plant.ros.params import SchemaNode
+from dz_plant.ros.qos import stamp_to_ns
 
 __all__ = ['IdentifyNode', 'main']
 

@@ -32,12 +32,13 @@ from sensor_msgs.msg import JointState
 
 from dz_control.config import build_control_law, controller_defaults, controller_gains
 from dz_control.inverse import DeadZoneEstimate
-from dz_control.loop import DirectSpinner, hot_subscriptions
+from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_plant.config import resolve
 from dz_plant.errors import ParameterError
 from dz_plant.rt import set_realtime_priority
-from dz_plant.plant_node import STATE_QOS
-from dz_plant.ros_params import SchemaNode, stamp_to_ns
+from dz_plant.ros.qos import STATE_QOS
+from dz_plant.ros.params import SchemaNode
+from dz_plant.ros.qos import stamp_to_ns
 
 __all__ = ['ANALYSIS_FIELDS', 'ControllerNode', 'analysis_names', 'main']
 

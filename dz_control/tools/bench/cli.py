@@ -11,7 +11,7 @@ Every figure is the median over ``--repeats`` runs in this one invocation, with 
 * ``lockstep``: the same loop in one process, 10 s of sim time: steps/s, real-time factor, and
   determinism (two runs give identical command and state streams, by SHA-256); and the plant
   alone against a trivial responder (the loop's ceiling without the control law).
-* ``offline``: the pure core without ROS (:mod:`dz_control.bench_offline`).
+* ``offline``: the pure core without ROS (:mod:`dz_control.tools.bench.offline`).
 * ``recording``: a recorder process against three JointState topics at increasing rates: the
   highest total rate with zero loss, and the offline write rate of the bag writer.
 
@@ -22,44 +22,31 @@ from __future__ import annotations
 import argparse
 import hashlib
 import os
-import signal
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dz_control.run import _write_params_file, run_scenario, write_json_atomic
+from dz_control.fileio import write_json_atomic
+from dz_control.ros.compose import run_scenario
+from dz_control.ros.probes import lockstep_trivial_once, realtime_once, recording_once
 from dz_control.scenario import apply_overrides, load_scenario
 
 __all__ = ['bench_lockstep', 'bench_realtime', 'bench_recording', 'main', 'spread']
 
-_CLK_TCK = os.sysconf('SC_CLK_TCK')
-_PAGE = os.sysconf('SC_PAGE_SIZE')
+#: ``--set NODE.PARAM=VALUE`` overrides applied to every benchmarked run.
+_OVERRIDES: list[str] = []
 
 
 def spread(values: Sequence[float]) -> dict[str, float]:
     """Median, min and max of repeated measurements."""
     v = [float(x) for x in values]
     return {'median': statistics.median(v), 'min': min(v), 'max': max(v), 'n': len(v)}
-
-
-def _cpu_s(pid: int) -> float:
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / _CLK_TCK
-
-
-def _rss_mb(pid: int) -> float:
-    return int(Path(f'/proc/{pid}/statm').read_text().split()[1]) * _PAGE / 1e6
-
-
-#: ``--set NODE.PARAM=VALUE`` overrides applied to every benchmarked run.
-_OVERRIDES: list[str] = []
 
 
 def _pmsm_c4(duration_s: float, clock_mode: str) -> dict[str, dict[str, Any]]:
@@ -69,89 +56,6 @@ def _pmsm_c4(duration_s: float, clock_mode: str) -> dict[str, dict[str, Any]]:
     sections['plant'].update(clock_mode=clock_mode, duration_s=duration_s)
     sections['run']['duration_s'] = duration_s
     return sections
-
-
-def _realtime_once(duration_s: float, workdir: Path) -> dict[str, float]:
-    """One realtime run: controller and plant processes; figures from the plant's final
-    diagnostics, CPU and memory from /proc."""
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-
-    from dz_control.run import _parse_diagnostics
-
-    sections = _pmsm_c4(duration_s, 'realtime')
-    params = workdir / 'bench_params.yaml'
-    _write_params_file(params, sections)
-    env = dict(os.environ)
-    procs = {name: subprocess.Popen([sys.executable, '-m', module, '--ros-args',
-                                     '--params-file', str(params)],
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-             for name, module in (('controller', 'dz_control.controller_node'),
-                                  ('plant', 'dz_plant.plant_node'))}
-    context = Context()
-    rclpy.init(context=context, args=[])
-    node = Node('bench_probe', context=context)
-    final: dict[str, str] = {}
-
-    def on_diag(msg: DiagnosticArray) -> None:
-        values = _parse_diagnostics(msg)
-        if values.get('final') == 'True':
-            final.update(values)
-
-    node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, 100)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    cpu0 = {n: _cpu_s(p.pid) for n, p in procs.items()}
-    t0 = time.monotonic()
-    rss_early: dict[str, float] = {}
-    rss_late: dict[str, float] = {}
-    deadline = t0 + duration_s + 60.0
-    try:
-        while procs['plant'].poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.2)
-            elapsed = time.monotonic() - t0
-            if not rss_early and elapsed > 0.2 * duration_s + 5.0:
-                rss_early = {n: _rss_mb(p.pid) for n, p in procs.items()}
-            if procs['plant'].poll() is None:
-                rss_late = {n: _rss_mb(p.pid) for n, p in procs.items()}
-                cpu1 = {n: _cpu_s(p.pid) for n, p in procs.items()}
-                wall = elapsed
-        end = time.monotonic() + 3.0
-        while not final and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs.values():
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    if not final:
-        raise RuntimeError('the plant published no final diagnostics (did it start?)')
-    ticks = int(final['ticks'])
-    missed = int(final['missed_commands'])
-    out = {
-        'rate_hz': float(final['rate_hz']),
-        'jitter_p50_us': float(final['jitter_p50_us']),
-        'jitter_p99_us': float(final['jitter_p99_us']),
-        'jitter_max_us': float(final['jitter_max_us']),
-        'latency_p50_us': float(final['latency_p50_us']),
-        'latency_p99_us': float(final['latency_p99_us']),
-        'on_time_ratio': 1.0 - missed / ticks if ticks else float('nan'),
-        'late_ticks': float(final['late_ticks']),
-    }
-    for n in procs:
-        out[f'cpu_percent_{n}'] = 100.0 * (cpu1[n] - cpu0[n]) / wall
-        if rss_early:
-            out[f'rss_growth_mb_{n}'] = rss_late[n] - rss_early[n]
-    return out
 
 
 def _collect(runs: list[dict[str, float]]) -> dict[str, Any]:
@@ -204,7 +108,7 @@ def bench_realtime(duration_s: float = 30.0, repeats: int = 3) -> dict[str, Any]
         for _ in range(repeats):
             baseline.append(platform_lateness())
             busy.append(platform_lateness(busy=True))
-            runs.append(_realtime_once(duration_s, Path(tmp)))
+            runs.append(realtime_once(_pmsm_c4(duration_s, 'realtime'), Path(tmp)))
     out = _collect(runs)
     out['platform_baseline'] = _collect(baseline)
     out['platform_baseline_busy_wait'] = _collect(busy)
@@ -225,46 +129,6 @@ def _stream_hash(samples: dict[str, list[float]]) -> str:
     return h.hexdigest()
 
 
-def _lockstep_trivial_once(duration_s: float) -> float:
-    """Steps/s of the lockstep plant alone: a responder answering every state with 0.2 V."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from sensor_msgs.msg import JointState
-
-    from dz_control.loop import DirectSpinner, hot_subscriptions
-    from dz_plant.plant_node import STATE_QOS, PlantNode
-
-    context = Context()
-    rclpy.init(context=context, args=[])
-    plant = PlantNode(parameter_overrides={'clock_mode': 'lockstep', 'duration_s': duration_s},
-                      context=context)
-    responder = Node('bench_responder', context=context)
-    try:
-        pub = responder.create_publisher(JointState, 'drive/command', STATE_QOS)
-        cmd = JointState(name=[plant.actuated_name], effort=[0.2])
-
-        def answer(msg: JointState) -> None:
-            cmd.header.stamp = msg.header.stamp
-            pub.publish(cmd)
-
-        responder.create_subscription(JointState, 'joint_states', answer, STATE_QOS)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(plant)
-        executor.add_node(responder)
-        spinner = DirectSpinner(executor, hot_subscriptions([plant, responder],
-                                                            ('joint_states', 'drive/command')))
-        spinner.spin_until(lambda: plant.sim.step_index > 0)
-        t0, k0 = time.perf_counter(), plant.sim.step_index
-        spinner.spin_until(plant.finished.done)
-        return (plant.sim.step_index - k0) / (time.perf_counter() - t0)
-    finally:
-        plant.destroy_node()
-        responder.destroy_node()
-        rclpy.try_shutdown(context=context)
-
-
 def bench_lockstep(duration_s: float = 10.0, repeats: int = 3) -> dict[str, Any]:
     """Lockstep steps/s through DDS in one process, and the determinism check."""
     rates: list[float] = []
@@ -274,77 +138,11 @@ def bench_lockstep(duration_s: float = 10.0, repeats: int = 3) -> dict[str, Any]
         rates.append(result.summary['steps_per_s'])
         hashes.append(_stream_hash(result.samples))
     steps = spread(rates)
-    trivial = spread([_lockstep_trivial_once(duration_s / 2) for _ in range(repeats)])
+    trivial = spread([lockstep_trivial_once(duration_s / 2) for _ in range(repeats)])
     return {'steps_per_s': steps,
             'realtime_factor': {k: (v / 2000.0 if k != 'n' else v) for k, v in steps.items()},
             'deterministic': len(set(hashes)) == 1, 'stream_sha256': hashes[0],
             'duration_s': duration_s, 'plant_with_trivial_responder_steps_per_s': trivial}
-
-
-def _publish_at(rate_hz: float, seconds: float, publish: Callable[[int], None]) -> None:
-    start = time.perf_counter()
-    for k in range(int(rate_hz * seconds)):
-        target = start + k / rate_hz
-        while (now := time.perf_counter()) < target:
-            if target - now > 3e-4:
-                time.sleep(target - now - 2e-4)
-        publish(k)
-
-
-def _recording_once(rate_hz: float, seconds: float, workdir: Path) -> tuple[int, int]:
-    """Offer three JointState topics at ``rate_hz`` each to a recorder process; (sent, got)."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.node import Node
-    from sensor_msgs.msg import JointState
-
-    from dz_control.bag import BagReader
-    from dz_plant.plant_node import STATE_QOS
-    from dz_plant.ros_params import ns_to_stamp
-
-    bag = workdir / f'rec-{rate_hz:.0f}-{time.monotonic_ns()}'
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'dz_control.record_node', '--ros-args',
-         '-p', f'output_dir:={bag.parent}', '-p', f'bag_name:={bag.name}',
-         '-p', f'rate_hz:={rate_hz}',
-         '-p', 'topics:=[joint_states, drive/command, controller/analysis]'],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    context = Context()
-    rclpy.init(context=context, args=[])
-    node = Node('bench_publisher', context=context)
-    topics = ('joint_states', 'drive/command', 'controller/analysis')
-    pubs = [node.create_publisher(JointState, t, STATE_QOS) for t in topics]
-    try:
-        deadline = time.monotonic() + 30.0
-        while any(p.get_subscription_count() == 0 for p in pubs):
-            if time.monotonic() > deadline:
-                raise RuntimeError('the recorder never subscribed')
-            time.sleep(0.05)
-        msgs = [JointState(name=['motor'], position=[0.1], velocity=[0.2], effort=[0.3]),
-                JointState(name=['motor'], effort=[0.05]),
-                JointState(name=[f's{i}' for i in range(12)], position=[0.1] * 12)]
-        period_ns = round(1e9 / rate_hz)
-
-        def publish(k: int) -> None:
-            for pub, msg in zip(pubs, msgs):
-                ns_to_stamp(k * period_ns, msg.header.stamp)
-                pub.publish(msg)
-
-        _publish_at(rate_hz, seconds, publish)
-        for pub in pubs:
-            from rclpy.duration import Duration
-            pub.wait_for_all_acked(Duration(seconds=5))
-        time.sleep(0.5)
-    finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    got = sum(1 for _ in BagReader(bag).messages())
-    return 3 * int(rate_hz * seconds), got
 
 
 def _offline_write_rate(n: int = 60000) -> float:
@@ -377,7 +175,7 @@ def bench_recording(rates_hz: Sequence[float] = (2000.0, 3000.0, 4000.0, 5000.0)
         for _ in range(repeats):
             best = 0.0
             for rate in rates_hz:
-                sent, got = _recording_once(rate, seconds, Path(tmp))
+                sent, got = recording_once(rate, seconds, Path(tmp))
                 per_rate.setdefault(f'{3 * rate:.0f}', []).append(sent - got)
                 if rate == rates_hz[0]:
                     lost_at_2k.append(sent - got)
@@ -442,7 +240,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif name == 'lockstep':
             results['lockstep'] = bench_lockstep(args.lockstep_s, args.repeats)
         elif name == 'offline':
-            from dz_control.bench_offline import bench_batch, bench_single_run
+            from dz_control.tools.bench.offline import bench_batch, bench_single_run
             single = bench_single_run(repeats=args.repeats)
             batch = bench_batch(repeats=args.repeats)
             results['offline'] = {

@@ -1,16 +1,16 @@
 """``dz-run reproduce [--out DIR]``: the three papers' experiments, one command, one report.
 
 Runs every experiment of the papers in lockstep through the real nodes (plant + controller in
-one process, :func:`dz_control.run.run_scenario`), records each run to a rosbag2/MCAP bag, reads
+one process, :func:`dz_control.ros.compose.run_scenario`), records each run to a rosbag2/MCAP bag, reads
 the bags back with :mod:`dz_control.analysis` and writes ``DIR/REPORT.md`` (our tables next to
 the published ones, the choices made where a paper is silent, figures, verdicts),
-``DIR/results.json`` and the PNG figures (:func:`dz_control.analyze.plot_runs`) beside them:
+``DIR/results.json`` and the PNG figures (:func:`dz_control.plots.plot_runs`) beside them:
 
 * paper 000, Tables 1 and 2: PD with gravity compensation vs PDDZ on the cart and the Furuta
   pendulum, printed gains, 10 s, RMSE (eq. 27) of ``e12`` and of ``u``;
 * paper 001, examples 1 and 2: the backstepping stabilizer with the time-varying dead-zone;
 * paper 002: C1-C4 on the PMSM, and C4 with the dead-zone identified on the blocked rotor by
-  the identification node (:func:`dz_control.run.identify_deadzone`);
+  the identification node (:func:`dz_control.ros.compose.identify_deadzone`);
 * robustness: C2, C4 and PDDZ on both pendulums with the inverse's dead-zone estimates off by
   -20 %..+20 %, offline with the batch engine (:mod:`dz_control.batch`, the same core
   functions as the nodes; its nominal point is checked against the lockstep run).
@@ -72,7 +72,7 @@ class Case:
         label: Row of the group (``PD``, ``C2``...); ``''`` for a one-run group.
         scenario: Scenario name in ``config/``.
         controller: Controller to switch to, ``None`` = the file's (gains dropped by
-            :func:`~dz_control.run.select_controller` when the gain set differs).
+            :func:`~dz_control.scenario.select_controller` when the gain set differs).
         inverse: Inverse to use, ``None`` = the file's.
     """
 
@@ -128,7 +128,7 @@ _ESTIMATES = ('m_p', 'b_p', 'm_n', 'b_n')
 
 def case_sections(case: Case) -> dict[str, dict[str, Any]]:
     """The scenario file's sections with the case's controller and inverse."""
-    from dz_control.run import select_controller
+    from dz_control.scenario import select_controller
     from dz_control.scenario import load_scenario
     sections = {k: dict(v) for k, v in load_scenario(case.scenario).items()}
     ctrl = sections.setdefault('controller', {})
@@ -157,7 +157,7 @@ def run_case(case: Case, bag: Path, *, sections: dict[str, dict[str, Any]] | Non
         :class:`~dz_control.analysis.RunData`.
     """
     from dz_control.analysis import load_run
-    from dz_control.run import run_scenario
+    from dz_control.ros.compose import run_scenario
     from dz_control.scenario import scenario_path
     sections = case_sections(case) if sections is None else sections
     result = run_scenario(case.name, copy.deepcopy(sections), out_dir=bag, record=True,
@@ -324,7 +324,8 @@ def robustness_case(key: str, case: Case) -> dict[str, Any]:
     seed in the grids, as the lockstep run does (the noise only enters the torque reading,
     which no controller reads).
     """
-    from dz_control.batch import Distribution, simulate_batch, sweep
+    from dz_control.batch import simulate_batch
+    from dz_control.sweep import Distribution, sweep
     sections = case_sections(case)
     ctrl = sections['controller']
     duration = sections['run']['duration_s']
@@ -671,7 +672,7 @@ def _pmsm_section(res: dict[str, Any], extra: dict[str, Any], ident: dict[str, A
         '| paper 002 | | no number published: "all track well, C4 best, C4 much better than '
         'C3" (Fig. 6) | | "C2 chatters near u = 0, C4 smooth" (Figs. 7-8) | |', '',
         'Supplementary command and error figures (same runs, defined in '
-        '`dz_control/reproduce.py`): `jumps/s` = samples with |dV| > '
+        '`dz_control/tools/reproduce.py`): `jumps/s` = samples with |dV| > '
         f'{1e3 * JUMP_V:g} mV per second (a third of the non-smooth inverse\'s jump across the '
         'band, 145 mV); HF RMS = RMS of the signal minus its '
         f'{1e3 * HF_WINDOW_S:g} ms moving average; u sign changes/s = how often the demand '
@@ -904,10 +905,10 @@ def _plot_curves(rob: Mapping[str, Any], delay: Mapping[str, Any], out: Path) ->
 
 
 def _figures(runs: Sequence[Any], group: str, out: Path, drop: Sequence[str] = ()) -> list[str]:
-    """dz-analyze's figures (:func:`~dz_control.analyze.plot_runs`) of ``runs`` into ``out``:
+    """dz-analyze's figures (:func:`~dz_control.plots.plot_runs`) of ``runs`` into ``out``:
     ``<bag>_tracking.png``, ``<bag>_estimates.png`` and ``<group>_compare.png``, except the
     names in ``drop``."""
-    from dz_control.analyze import plot_runs
+    from dz_control.plots import plot_runs
     tmp = Path(tempfile.mkdtemp(prefix='dz-figs-'))
     try:
         names = []
@@ -928,7 +929,7 @@ def write_report(out: Path, results: dict[str, Any], extra: dict[str, Any],
     verdicts: dict[str, Any] = {}
     lines = [
         '# Reproduction of the three papers', '',
-        'Generated by `dz-run reproduce` (`dz_control/reproduce.py`); do not edit by hand. '
+        'Generated by `dz-run reproduce` (`dz_control/tools/reproduce.py`); do not edit by hand. '
         'Every experiment ran in lockstep through the real plant and controller nodes (one '
         'process, DDS in between) and was recorded to an MCAP bag; the figures are read back '
         'from the bags. The robustness sweep runs offline with the batch engine (same core). '
@@ -1027,7 +1028,8 @@ def reproduce(out: Path, bag_dir: Path, *, log: Callable[[str], None] = print,
     Returns:
         ``results.json``'s content.
     """
-    from dz_control.run import identify_deadzone, write_json_atomic
+    from dz_control.fileio import write_json_atomic
+    from dz_control.ros.compose import identify_deadzone
     from dz_control.scenario import load_scenario
     t_start = time.monotonic()
     if bag_dir.exists():

@@ -38,7 +38,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -48,21 +47,15 @@ from dz_plant.config import build_plant, plant_defaults
 from dz_plant.deadzone import DeadZone
 from dz_plant.errors import CommandError, ParameterError
 from dz_plant.rt import set_realtime_priority
-from dz_plant.ros_params import SchemaNode, ns_to_stamp, stamp_to_ns
+from dz_plant.ros.params import SchemaNode
+from dz_plant.ros.qos import STATE_QOS, ns_to_stamp, stamp_to_ns
 
-__all__ = ['PlantNode', 'STATE_QOS', 'main']
+__all__ = ['PlantNode', 'main']
 
 #: Sleep until this long before a realtime deadline, then yield until it (ns).
 _SLEEP_MARGIN_NS = 150_000
 #: Re-anchor the realtime schedule when a tick is this late (ns), rather than catching up.
 _MAX_BEHIND_NS = 20_000_000
-
-#: QoS of joint_states and drive/command: reliable, so lockstep never loses a step, and 1 s deep:
-#: with a history of 100 (50 ms at 2 kHz) a recorder in another process lost 0.3-1.2% of the
-#: samples on this loaded 2-core host (acknowledgements came later than 50 ms); 2000 lost none.
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
-                       reliability=ReliabilityPolicy.RELIABLE)
-
 
 class _Histogram:
     """Fixed-memory distribution of durations: 1 us bins up to 100 ms, plus the exact maximum.

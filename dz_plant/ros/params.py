@@ -1,4 +1,4 @@
-"""ROS glue shared by the nodes: declaring a flat parameter schema, reading it back, stamps.
+"""ROS glue shared by the nodes: declaring a flat parameter schema and reading it back.
 
 The schemas themselves (names, defaults, ranges) live in the pure cores
 (:func:`dz_plant.config.plant_defaults`, :func:`dz_control.config.controller_defaults`); this
@@ -18,8 +18,7 @@ from rclpy.parameter import Parameter
 from dz_plant.config import ParamSpec
 from dz_plant.errors import ParameterError
 
-__all__ = ['SchemaNode', 'declare_schema', 'overrides_from_mapping', 'ns_to_stamp', 'stamp_to_ns',
-           'undeclared_overrides']
+__all__ = ['SchemaNode', 'declare_schema', 'overrides_from_mapping', 'undeclared_overrides']
 
 
 def _descriptor(name: str, spec: ParamSpec) -> ParameterDescriptor:
@@ -70,17 +69,6 @@ def overrides_from_mapping(values: Mapping[str, Any]) -> list[Parameter]:
     """Turn ``{name: value}`` into ``parameter_overrides`` for a Node constructor."""
     return [Parameter(name, value=list(v) if isinstance(v, tuple) else v)
             for name, v in values.items()]
-
-
-def stamp_to_ns(stamp: Any) -> int:
-    """``builtin_interfaces/Time`` to integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def ns_to_stamp(ns: int, stamp: Any) -> Any:
-    """Fill a ``builtin_interfaces/Time`` from integer nanoseconds and return it."""
-    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
-    return stamp
 
 
 class SchemaNode(Node):

@@ -1,0 +1,134 @@
+"""``dz-analyze BAG [BAG ...]``: run metrics side by side, JSON, CSV, figures, replay.
+
+Examples::
+
+    dz-analyze bags/pmsm-c2 bags/pmsm-c4 --markdown --json out/m.json --csv out --plot out
+    dz-analyze --replay bags/pmsm-c4 --fast
+
+A bag whose recorder was killed is read up to its last complete chunk; the table marks it
+``RECOVERED`` and the problems are printed (exit code 3), so a loss is never silent.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from dz_control.analysis import RunData, RunMetrics, aligned_columns, compute_metrics, load_run
+from dz_control.bag import BagError
+from dz_control.plots import plot_runs
+
+__all__ = ['format_table', 'main', 'write_csv']
+
+#: (attribute, label with unit, format) of the table rows.
+_ROWS = (
+    ('duration_s', 'duration (s)', '.3f'), ('states', 'states', 'd'),
+    ('missing_states', 'missing states', 'd'), ('commands_per_state', 'commands/state', '.4f'),
+    ('tracking_rmse', 'tracking RMSE eq.27 (rad)', '.4e'),
+    ('max_error', 'max |e| (rad)', '.4e'), ('final_error', 'final |e| (rad)', '.4e'),
+    ('control_rmse', 'control RMSE (N m)', '.4f'), ('tv_command', 'command TV (V)', '.3f'),
+    ('chattering', 'chattering (1/s)', '.1f'), ('saturation_time_s', 'saturated (s)', '.4f'),
+    ('state_rate_hz', 'state rate (Hz)', '.1f'), ('jitter_std_us', 'jitter std (us)', '.1f'),
+    ('jitter_p99_us', 'jitter p99 (us)', '.1f'), ('latency_p50_us', 'latency p50 (us)', '.1f'),
+    ('latency_p99_us', 'latency p99 (us)', '.1f'), ('latency_max_us', 'latency max (us)', '.1f'),
+    ('rejected_commands', 'rejected cmds', '.0f'), ('late_ticks', 'late ticks', '.0f'),
+    ('missed_commands', 'missed cmds', '.0f'), ('stale_commands', 'stale cmds', '.0f'),
+)
+
+
+def _fmt(value: object, spec: str) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return '-'
+    return format(value, spec)
+
+
+def format_table(results: Sequence[RunMetrics], *, markdown: bool = False) -> str:
+    """Metrics of several runs side by side, one column per bag."""
+    header = ['metric'] + [m.bag + ('' if m.complete else ' (RECOVERED)') for m in results]
+    rows = [[label] + [_fmt(getattr(m, attr), spec) for m in results]
+            for attr, label, spec in _ROWS]
+    names = sorted({k for m in results for k in m.final_estimates})
+    rows += [[f'final {n}'] + [_fmt(m.final_estimates.get(n, math.nan), '.4g') for m in results]
+             for n in names]
+    if markdown:
+        lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+        lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
+        return '\n'.join(lines)
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    return '\n'.join('  '.join(c.ljust(w) if i == 0 else c.rjust(w)
+                               for i, (c, w) in enumerate(zip(r, widths)))
+                     for r in [header, *rows])
+
+
+def write_csv(run: RunData, directory: Path) -> Path:
+    """``<dir>/<bag>.csv``: the time-aligned columns of :func:`aligned_columns`."""
+    directory.mkdir(parents=True, exist_ok=True)
+    cols, data = aligned_columns(run)
+    path = directory / f'{run.name}.csv'
+    with path.open('w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(cols)
+        writer.writerows(data.tolist())
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console script ``dz-analyze``.
+
+    Returns:
+        0 on success, 2 on an unreadable bag, 3 when a bag was recovered or incomplete.
+    """
+    parser = argparse.ArgumentParser(prog='dz-analyze', description=__doc__.split('\n')[0])
+    parser.add_argument('bags', nargs='*', type=Path, help='bag directories (or .mcap files)')
+    parser.add_argument('--markdown', action='store_true', help='print a Markdown table')
+    parser.add_argument('--json', type=Path, metavar='PATH', help='write the metrics as JSON')
+    parser.add_argument('--csv', type=Path, metavar='DIR', help='write time-aligned CSV files')
+    parser.add_argument('--plot', type=Path, metavar='DIR', help='write PNG figures')
+    parser.add_argument('--replay', type=Path, metavar='BAG', help='republish a bag')
+    parser.add_argument('--fast', action='store_true', help='replay as fast as possible')
+    parser.add_argument('--rate', type=float, default=1.0, help='replay speed factor')
+    parser.add_argument('--topics', nargs='+', help='replay only these topics')
+    ns, ros_args = parser.parse_known_args(argv)
+    if ns.replay is not None:
+        from dz_control.ros.replay import replay  # rclpy only for --replay
+        try:
+            sent = replay(ns.replay, fast=ns.fast, rate=ns.rate, topics=ns.topics,
+                          args=ros_args or None)
+        except BagError as err:
+            print(f'dz-analyze: {err}', file=sys.stderr)
+            return 2
+        print(f'replayed {sent} messages from {ns.replay}')
+        return 0
+    if not ns.bags:
+        parser.error('give at least one BAG (or --replay BAG)')
+    runs: list[RunData] = []
+    try:
+        for path in ns.bags:
+            runs.append(load_run(path))
+    except BagError as err:
+        print(f'dz-analyze: {err}', file=sys.stderr)
+        return 2
+    results = [compute_metrics(run) for run in runs]
+    print(format_table(results, markdown=ns.markdown))
+    incomplete = False
+    for m in results:
+        for problem in m.problems:
+            incomplete = True
+            print(f'WARNING {m.bag}: {problem}', file=sys.stderr)
+    if ns.json is not None:
+        ns.json.parent.mkdir(parents=True, exist_ok=True)
+        ns.json.write_text(json.dumps([m.as_dict() for m in results], indent=2))
+    if ns.csv is not None:
+        for run in runs:
+            write_csv(run, ns.csv)
+    if ns.plot is not None:
+        plot_runs(runs, ns.plot)
+    return 3 if incomplete else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""``dz-run sweep``: Monte Carlo of a scenario over parameter distributions (offline, no ROS)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from dz_control.fileio import write_json_atomic
+from dz_control.scenario import apply_overrides, load_scenario
+from dz_control.sweep import PRESETS, Distribution, parse_distribution, sweep
+from dz_plant.errors import ParameterError
+
+__all__ = ['main']
+
+
+def _sweep_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog='dz-run sweep',
+        description='Monte Carlo of a scenario over parameter distributions (offline, no ROS): '
+                    'N runs vectorized by the batch engine; prints the distribution of the '
+                    'tracking RMSE and the other run figures (median, p5, p95, max).')
+    p.add_argument('scenario', nargs='?', default='pmsm', help='scenario name or file (pmsm)')
+    p.add_argument('-n', '--runs', type=int, default=1000, help='number of runs (1000)')
+    p.add_argument('--seed', type=int, default=0, help='seed of the parameter draws (0)')
+    p.add_argument('--duration', type=float, default=None,
+                   help='sim time per run (s); default the scenario run.duration_s')
+    p.add_argument('--controller', default=None, help='override the controller (afrc, arc, ...)')
+    p.add_argument('--inverse', default=None, help='override the inverse (none, nonsmooth, smooth)')
+    p.add_argument('--set', action='append', metavar='NODE.PARAM=VALUE',
+                   help='override a parameter of the plant/controller/run section (repeatable)')
+    p.add_argument('--vary', action='append', metavar='KEY=KIND:A:B',
+                   help='a parameter distribution, e.g. plant.physics.inertia=rel:-0.2:0.2 or '
+                        'controller.deadzone.b_p=uniform:0.06:0.1; kinds uniform, normal, rel '
+                        '(nominal*(1+U(A,B))), relnormal (repeatable)')
+    for preset, keys in PRESETS.items():
+        p.add_argument(f'--{preset.replace("_", "-")}', type=float, default=None,
+                       metavar='FRAC', help=f'relative uniform error +-FRAC on {", ".join(keys)}')
+    p.add_argument('--chunk', type=int, default=1000, help='runs per batch (1000)')
+    p.add_argument('--json', default=None, metavar='PATH', help='write the result as JSON')
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``dz-run sweep`` (arguments after ``sweep``): see ``dz-run sweep --help``.
+
+    ``argv``: ``[SCENARIO] [-n N] [--seed S] [--duration T] [--controller C] [--inverse I]
+    [--set NODE.PARAM=VALUE]... [--vary KEY=KIND:A:B]... [--deadzone-error F]
+    [--inertia-error F] [--friction-error F] [--chunk M] [--json PATH]``. With no distribution
+    given, ``--deadzone-error 0.2`` is used (the estimates +-20 %). Returns the exit code
+    (0, or 2 for invalid parameters, reported on stderr).
+    """
+    args = _sweep_parser().parse_args(argv)
+    try:
+        sections = {k: dict(v) for k, v in load_scenario(args.scenario).items()}
+        apply_overrides(sections, controller=args.controller, inverse=args.inverse,
+                        sets=args.set or [])
+        dists: dict[str, Distribution] = {}
+        for preset, keys in PRESETS.items():
+            frac = getattr(args, preset)
+            if frac is not None:
+                for key in keys:
+                    dists[key] = Distribution('rel', -frac, frac)
+        for item in args.vary or []:
+            key, sep, spec = item.partition('=')
+            if not sep:
+                raise ParameterError(f'--vary expects KEY=KIND:A:B, got {item!r}')
+            dists[key] = parse_distribution(spec)
+        if not dists:
+            dists = {k: Distribution('rel', -0.2, 0.2) for k in PRESETS['deadzone_error']}
+        result = sweep(sections, dists, args.runs, args.seed, duration_s=args.duration,
+                       chunk=args.chunk)
+    except ParameterError as err:
+        print(f'dz-run sweep: {err}', file=sys.stderr)
+        return 2
+    result.scenario = args.scenario
+    print(result.table())
+    if args.json:
+        write_json_atomic(args.json, result.to_json())
+        print(f'wrote {args.json}')
+    return 0
