@@ -1,16 +1,80 @@
-"""Errors raised by the plant core and node."""
+"""Errors of dz_servo, and the one mapping from an error to a process exit code.
+
+Every error class says what happened and carries its exit code (``exit_code``) and the words
+an executable prints before the message (``label``). :func:`exit_code` and
+:func:`report_error` are the only places that turn an exception into an exit status, for every
+node executable and tool (``dz-plant`` ... ``dz-run``, ``dz-analyze``, ``dz-bench``).
+
+Exit codes (also in the README):
+
+====  =============================================================================
+0     success
+1     the run or job failed (:class:`DzServoError` and most subclasses; an I/O error)
+2     invalid parameter, argument or input file (:class:`ParameterError`)
+3     partial result: the job finished but part of its input was missing (e.g. a
+      recovered bag); what is missing is printed
+130   interrupted (SIGINT / Ctrl-C)
+143   terminated (SIGTERM)
+====  =============================================================================
+"""
 from __future__ import annotations
 
-__all__ = ['DzPlantError', 'ParameterError', 'CommandError']
+import sys
+from typing import IO
+
+__all__ = ['EXIT_FAILED', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_PARAMETER', 'EXIT_PARTIAL',
+           'EXIT_TERMINATED', 'CommandError', 'DzPlantError', 'DzServoError', 'ParameterError',
+           'exit_code', 'report_error']
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_PARAMETER = 2
+EXIT_PARTIAL = 3
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 
-class DzPlantError(Exception):
-    """Base class of all dz_plant errors."""
+class DzServoError(Exception):
+    """Base class of every dz_servo error."""
+
+    exit_code: int = EXIT_FAILED
+    label: str = 'error'
+
+
+class DzPlantError(DzServoError):
+    """Base class of the plant's errors."""
 
 
 class ParameterError(DzPlantError, ValueError):
-    """A parameter is missing, of the wrong type or out of range; the message names it."""
+    """A parameter, argument or input file is missing, malformed or out of range; the message
+    names it."""
+
+    exit_code = EXIT_PARAMETER
+    label = 'invalid parameter'
 
 
 class CommandError(DzPlantError, ValueError):
     """A drive command is malformed (wrong length, unknown joint, NaN/Inf) and was rejected."""
+
+    label = 'rejected command'
+
+
+def exit_code(err: BaseException) -> int:
+    """The process exit code for ``err`` (see the module docstring)."""
+    if isinstance(err, DzServoError):
+        return err.exit_code
+    if isinstance(err, KeyboardInterrupt):
+        return EXIT_INTERRUPTED
+    return EXIT_FAILED
+
+
+def report_error(prog: str, err: BaseException, stream: IO[str] | None = None) -> int:
+    """Print ``prog: <label>: <message>`` (no traceback) and return :func:`exit_code`."""
+    if isinstance(err, DzServoError):
+        text = f'{prog}: {err.label}: {err}'
+    elif isinstance(err, KeyboardInterrupt):
+        text = f'{prog}: interrupted'
+    else:  # OSError and the like: name the class, it says what happened (PermissionError...)
+        text = f'{prog}: {type(err).__name__}: {err}'
+    print(text, file=stream or sys.stderr)
+    return exit_code(err)
