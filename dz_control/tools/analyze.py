@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from dz_control.analysis import RunData, RunMetrics, aligned_columns, compute_metrics, load_run
-from dz_control.bag import BagError
+from dz_control.errors import BagError, report_error
 from dz_control.plots import plot_runs
 
 __all__ = ['format_table', 'main', 'write_csv']
@@ -99,8 +99,7 @@ def main(argv: list[str] | None = None) -> int:
             sent = replay(ns.replay, fast=ns.fast, rate=ns.rate, topics=ns.topics,
                           args=ros_args or None)
         except BagError as err:
-            print(f'dz-analyze: {err}', file=sys.stderr)
-            return 2
+            return report_error('dz-analyze', err)
         print(f'replayed {sent} messages from {ns.replay}')
         return 0
     if not ns.bags:
@@ -110,8 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         for path in ns.bags:
             runs.append(load_run(path))
     except BagError as err:
-        print(f'dz-analyze: {err}', file=sys.stderr)
-        return 2
+        return report_error('dz-analyze', err)
     results = [compute_metrics(run) for run in runs]
     print(format_table(results, markdown=ns.markdown))
     incomplete = False

@@ -19,8 +19,8 @@ from mcap.records import MessageIndex
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2.metadata import parse_qos
 
-from dz_control.bag import (BagError, BagReader, BagWriter, default_qos, header_stamp_ns,
-                            recover_bag, typestore)
+from dz_control.bag import (BagError, BagReader, BagReadError, BagWriter, default_qos,
+                            header_stamp_ns, recover_bag, typestore)
 
 from .synthetic_run import PERIOD_NS, write_run
 
@@ -171,6 +171,79 @@ def test_recover_bag_writes_a_closed_bag_with_a_loss_note(run2s, tmp_path):
     assert BagReader(tmp_path / 'fixed').report.has_metadata
 
 
+
+def test_recover_bag_keeps_offered_qos(run2s, tmp_path):
+    src = run2s.path / 'run2s_0.mcap'
+    bag = tmp_path / 'killed'
+    bag.mkdir()
+    (bag / 'killed_0.mcap').write_bytes(src.read_bytes()[:src.stat().st_size // 2])
+    recover_bag(bag, tmp_path / 'fixed')
+    info = yaml.safe_load((tmp_path / 'fixed' / 'metadata.yaml').read_text())
+    depths = {t['topic_metadata']['name']: parse_qos(t['topic_metadata']['offered_qos_profiles'])
+              for t in info['rosbag2_bagfile_information']['topics_with_message_count']}
+    original = yaml.safe_load((run2s.path / 'metadata.yaml').read_text())
+    for t in original['rosbag2_bagfile_information']['topics_with_message_count']:
+        meta = t['topic_metadata']
+        if meta['name'] in depths:
+            assert depths[meta['name']] == parse_qos(meta['offered_qos_profiles']), meta['name']
+
+
+def _second_chunk(path: Path) -> tuple[int, int]:
+    with path.open('rb') as f:
+        ci = make_reader(f).get_summary().chunk_indexes[1]  # the first holds the channels
+    return ci.chunk_start_offset, ci.chunk_length
+
+
+def test_corrupt_chunk_of_truncated_file_is_skipped_and_reported(run2s, tmp_path):
+    src = run2s.path / 'run2s_0.mcap'
+    data = bytearray(src.read_bytes()[:int(src.stat().st_size * 0.8)])
+    start, length = _second_chunk(src)
+    middle = start + length // 2
+    data[middle:middle + 64] = bytes(64)
+    bag = tmp_path / 'corrupt'
+    bag.mkdir()
+    (bag / 'corrupt_0.mcap').write_bytes(bytes(data))
+    reader = BagReader(bag)
+    messages = reader.read_all()
+    rep = reader.report.files[0]
+    assert rep.bad_chunks == 1 and len(rep.errors) == 1
+    assert rep.errors[0].startswith(f'record at byte {start}: ')
+    assert messages and not reader.report.complete
+    assert any('1 corrupt chunk(s) skipped (record at byte' in p
+               for p in reader.report.problems)
+
+
+def test_corrupt_chunk_of_closed_file_is_a_read_error(run2s, tmp_path):
+    src = run2s.path / 'run2s_0.mcap'
+    data = bytearray(src.read_bytes())
+    start, length = _second_chunk(src)
+    middle = start + length // 2
+    data[middle:middle + 64] = bytes(64)
+    path = tmp_path / 'corrupt.mcap'
+    path.write_bytes(bytes(data))
+    with pytest.raises(BagReadError, match='corrupt although closed'):
+        BagReader(path).read_all()
+
+
+def test_unreadable_input_raises_bag_read_error(tmp_path):
+    with pytest.raises(BagReadError, match='does not exist') as info:
+        BagReader(tmp_path / 'nope')
+    assert isinstance(info.value, BagError) and info.value.exit_code == 2
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(BagReadError, match='No MCAP file'):
+        BagReader(tmp_path / 'empty')
+    (tmp_path / 'badmeta').mkdir()
+    (tmp_path / 'badmeta' / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
+    with pytest.raises(BagReadError, match='Could not read metadata'):
+        BagReader(tmp_path / 'badmeta')
+    (tmp_path / 'text.mcap').write_bytes(b'not an mcap file at all')
+    with pytest.raises(BagReadError, match='bad magic'):
+        BagReader(tmp_path / 'text.mcap').read_all()
+    with pytest.raises(BagReadError, match='does not exist'):
+        recover_bag(tmp_path / 'nope', tmp_path / 'out')
+    assert not (tmp_path / 'out').exists()
+
+
 _KILLED_WRITER = textwrap.dedent('''
     import sys, time
     sys.path.insert(0, {root!r})
@@ -249,8 +322,9 @@ def test_split_by_duration_writes_several_files_read_as_one(tmp_path):
     ({'split_duration_s': -1.0}, 'split_duration_s'),
 ])
 def test_writer_rejects_bad_options(tmp_path, kwargs, match):
-    with pytest.raises(BagError, match=match):
+    with pytest.raises(BagError, match=match) as info:
         BagWriter(tmp_path / 'bad', **kwargs)
+    assert not isinstance(info.value, BagReadError) and info.value.exit_code == 1
 
 
 def test_writer_refuses_existing_dir_and_unknown_type(tmp_path):
