@@ -1,8 +1,13 @@
 """dz_control: inverse dead-zones, controllers, identification, analysis and the run tools.
 
-The core modules (:mod:`dz_control.inverse`, :mod:`dz_control.controllers`,
-:mod:`dz_control.reference`, :mod:`dz_control.config`, :mod:`dz_control.scenario`) have no rclpy
-import; the ``*_node`` modules and the run tool wrap them in ROS 2.
+Layers, each importing only from the ones before it:
+
+* the core (this package outside ``ros/`` and ``tools/``: inverses, controllers, reference,
+  configuration, scenarios and the offline loop, batch engine and sweeps, metrics, analysis,
+  identification, bags, file output) imports no rclpy;
+* :mod:`dz_control.ros`: the nodes (controller, identification, recorder, fault injector), the
+  direct-take spinner, node composition for ``dz-run``, replay;
+* :mod:`dz_control.tools`: the command-line tools.
 """
 from __future__ import annotations
 

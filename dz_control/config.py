@@ -30,13 +30,22 @@ from dz_control.inverse import INVERSE_KINDS, DeadZoneEstimate, apply_inverse
 from dz_control.reference import MultiSine, ReferenceSample, SetPoint, make_reference
 from dz_plant.config import ParamSpec, resolve
 from dz_plant.errors import ParameterError
-from dz_plant.models import MODEL_NAMES, make_model
+from dz_plant.models import MODEL_NAMES, PlantModel, make_model
 
-__all__ = ['ControlLaw', 'ControlOutput', 'build_control_law', 'controller_defaults']
+__all__ = ['ControlLaw', 'ControlOutput', 'ControllerConfig', 'build_control_law',
+           'controller_config', 'controller_defaults']
 
 
 def controller_defaults(controller: str = 'afrc') -> dict[str, ParamSpec]:
-    """Every controller-node parameter for ``controller`` with default and description."""
+    """Every controller-node parameter for ``controller`` with default and description.
+
+    Raises:
+        ParameterError: if ``controller`` is not a registered controller.
+    """
+    return _specs(controller, controller_class(controller))
+
+
+def _specs(controller: str, cls: type[Controller]) -> dict[str, ParamSpec]:
     est = DeadZoneEstimate()
     ref = MultiSine()
     specs: dict[str, ParamSpec] = {
@@ -62,13 +71,88 @@ def controller_defaults(controller: str = 'afrc') -> dict[str, ParamSpec]:
         'reference.frequencies': ParamSpec(list(ref.frequencies), 'multisine frequencies (rad/s)'),
         'reference.phases': ParamSpec(list(ref.phases), 'multisine phases (rad)'),
     }
-    gains = controller_class(controller).params_type()
+    gains = cls.params_type()
     for f in dataclasses.fields(gains):
         default = getattr(gains, f.name)
         specs[f'gains.{f.name}'] = ParamSpec(
             [float(v) for v in default] if isinstance(default, tuple) else default,
             f.metadata.get('doc', f.name), f.metadata.get('min'), f.metadata.get('max'))
     return specs
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """A controller section resolved once: every value typed, range-checked and built.
+
+    Attributes:
+        controller: The ``controller`` name.
+        cls: The controller class it names.
+        specs: The schema of this controller (what the node declares).
+        values: The resolved flat parameters (defaults filled in).
+        gains: The controller's gain dataclass.
+        model: The nominal model for model-based terms.
+        estimate: The dead-zone estimates of the inverse.
+        reference: The reference trajectory.
+    """
+
+    controller: str
+    cls: type[Controller]
+    specs: dict[str, ParamSpec]
+    values: dict[str, Any]
+    gains: Any
+    model: PlantModel
+    estimate: DeadZoneEstimate
+    reference: MultiSine | SetPoint
+
+    @property
+    def inverse(self) -> str:
+        """The inverse kind (``none``, ``nonsmooth``, ``smooth``)."""
+        return self.values['inverse']
+
+    def with_changes(self, changes: Mapping[str, Any]) -> ControllerConfig:
+        """The same controller with some values changed, validated like the file's values.
+
+        Raises:
+            ParameterError: naming the first invalid value (``self`` is unchanged).
+        """
+        return _resolve(self.controller, self.cls, self.specs, {**self.values, **changes})
+
+
+def controller_config(values: Mapping[str, Any]) -> ControllerConfig:
+    """Resolve a flat controller section (``controller:`` of a scenario file) once.
+
+    Raises:
+        ParameterError: naming the first invalid parameter.
+    """
+    name = values.get('controller', 'afrc')
+    if not isinstance(name, str):
+        raise ParameterError(f'controller must be a string, got {name!r}')
+    cls = controller_class(name)
+    return _resolve(name, cls, _specs(name, cls), values)
+
+
+def _resolve(name: str, cls: type[Controller], specs: dict[str, ParamSpec],
+             values: Mapping[str, Any]) -> ControllerConfig:
+    resolved = resolve(values, specs)
+    if resolved['inverse'] not in INVERSE_KINDS:
+        raise ParameterError(
+            f'inverse must be one of {", ".join(INVERSE_KINDS)}; got {resolved["inverse"]!r}')
+    model = make_model(resolved['model'])
+    if resolved['regulated_joint'] >= len(model.joint_names):
+        raise ParameterError(
+            f'regulated_joint must be < {len(model.joint_names)} for model '
+            f'{resolved["model"]!r}, got {resolved["regulated_joint"]}')
+    if not math.isfinite(resolved['reference.offset']):
+        raise ParameterError('reference.offset must be finite')
+    # Vector gains are tuples in the dataclasses and lists in ROS parameters.
+    gains = cls.params_type(**{k: tuple(v) if isinstance(v, list) else v
+                               for k, v in _section(resolved, 'gains').items()})
+    reference = make_reference(resolved['reference.kind'], resolved['reference.offset'],
+                               resolved['reference.amplitudes'],
+                               resolved['reference.frequencies'], resolved['reference.phases'])
+    return ControllerConfig(controller=name, cls=cls, specs=specs, values=resolved, gains=gains,
+                            model=model, estimate=DeadZoneEstimate(**_section(resolved, 'deadzone')),
+                            reference=reference)
 
 
 @dataclass(frozen=True)
@@ -142,16 +226,9 @@ def _section(resolved: Mapping[str, Any], prefix: str) -> dict[str, Any]:
     return {k[len(prefix) + 1:]: v for k, v in resolved.items() if k.startswith(prefix + '.')}
 
 
-def controller_gains(controller: str, resolved: Mapping[str, Any]) -> Any:
-    """Build the gain dataclass of ``controller`` from resolved flat parameters."""
-    gains = _section(resolved, 'gains')
-    # Vector gains are tuples in the dataclasses and lists in ROS parameters.
-    typed = {k: tuple(v) if isinstance(v, list) else v for k, v in gains.items()}
-    return controller_class(controller).params_type(**typed)
-
-
-def build_control_law(values: Mapping[str, Any]) -> tuple[ControlLaw, dict[str, Any]]:
-    """Build the control law from flat controller parameters.
+def build_control_law(values: Mapping[str, Any] | ControllerConfig,
+                      ) -> tuple[ControlLaw, dict[str, Any]]:
+    """Build the control law from a controller section (flat values or resolved).
 
     Returns:
         The control law and the resolved parameter mapping (defaults filled in).
@@ -159,24 +236,7 @@ def build_control_law(values: Mapping[str, Any]) -> tuple[ControlLaw, dict[str, 
     Raises:
         ParameterError: naming the first invalid parameter.
     """
-    name = values.get('controller', 'afrc')
-    if not isinstance(name, str):
-        raise ParameterError(f'controller must be a string, got {name!r}')
-    resolved = resolve(values, controller_defaults(name))
-    model_name = resolved['model']
-    model = make_model(model_name)
-    if resolved['regulated_joint'] >= len(model.joint_names):
-        raise ParameterError(
-            f'regulated_joint must be < {len(model.joint_names)} for model {model_name!r}, '
-            f'got {resolved["regulated_joint"]}')
-    estimate = DeadZoneEstimate(**_section(resolved, 'deadzone'))
-    for key in ('reference.offset',):
-        if not math.isfinite(resolved[key]):
-            raise ParameterError(f'{key} must be finite')
-    reference = make_reference(resolved['reference.kind'], resolved['reference.offset'],
-                               resolved['reference.amplitudes'],
-                               resolved['reference.frequencies'], resolved['reference.phases'])
-    controller = controller_class(name)(controller_gains(name, resolved), model)
-    law = ControlLaw(controller, resolved['inverse'], estimate, resolved['k_dz'], reference,
-                     resolved['regulated_joint'])
-    return law, resolved
+    cfg = values if isinstance(values, ControllerConfig) else controller_config(values)
+    law = ControlLaw(cfg.cls(cfg.gains, cfg.model), cfg.inverse, cfg.estimate,
+                     cfg.values['k_dz'], cfg.reference, cfg.values['regulated_joint'])
+    return law, cfg.values

@@ -22,6 +22,7 @@ import yaml
 from numpy.typing import NDArray
 
 from dz_control.config import build_control_law
+from dz_control.controllers import controller_class
 from dz_plant.config import build_plant
 from dz_plant.errors import ParameterError
 
@@ -45,6 +46,7 @@ def config_dir() -> Path:
     if source.is_dir():
         return source
     try:
+        # Optional: only a colcon/ament install has the index (a pip install has not).
         from ament_index_python.packages import get_package_share_directory
         return Path(get_package_share_directory('dz_servo')) / 'config'
     except Exception:  # noqa: BLE001 - ament index missing or package not registered
@@ -102,7 +104,6 @@ def select_controller(ctrl: dict[str, Any], name: str) -> None:
     override gives others; when it shares the gain set (AFRC -> ARC, the paper's "same
     parameters where they have the same meaning") they are kept.
     """
-    from dz_control.controllers import controller_class
     old = ctrl.get('controller', 'afrc')
     if old != name and controller_class(old).params_type is not controller_class(name).params_type:
         for key in [k for k in ctrl if k.startswith('gains.')]:

@@ -1,7 +1,9 @@
-"""dz_plant: the servo-drive plant emulator (pure NumPy core plus the ROS 2 plant node).
+"""dz_plant: the servo-drive plant emulator.
 
-The core (dead-zone, models, integrator, sensors, simulator) has no rclpy import; only
-:mod:`dz_plant.ros.plant_node` uses ROS.
+The core (dead-zone, models, integrator, sensors, simulator, the drive's command gate and
+watchdog, the parameter schema) imports no rclpy. The ROS 2 layer lives in :mod:`dz_plant.ros`:
+the plant node, the QoS and stamp conventions, the drain helper and the parameter-schema node
+base that every node of the package builds on.
 """
 from __future__ import annotations
 

@@ -24,7 +24,7 @@ from typing import Any
 
 from dz_plant.deadzone import DeadZone
 from dz_plant.errors import ParameterError
-from dz_plant.models import MODEL_NAMES, model_class
+from dz_plant.models import MODEL_NAMES, PlantModel, model_class
 from dz_plant.sensors import SensorConfig
 from dz_plant.simulator import PlantSimulator
 
@@ -78,12 +78,19 @@ def _top_level_specs() -> dict[str, ParamSpec]:
 
 
 def plant_defaults(model: str = 'pmsm') -> dict[str, ParamSpec]:
-    """Every plant parameter for ``model`` with its default and description."""
+    """Every plant parameter for ``model`` with its default and description.
+
+    Raises:
+        ParameterError: if ``model`` is not a registered model.
+    """
+    return _specs(model, model_class(model))
+
+
+def _specs(model: str, cls: type[PlantModel]) -> dict[str, ParamSpec]:
     specs = _top_level_specs()
     specs['model'] = dataclasses.replace(specs['model'], default=model)
     for name, value in _DEADZONE_DEFAULTS.items():
         specs[f'deadzone.{name}'] = ParamSpec(value, f'true dead-zone parameter {name} (SPEC 1)')
-    cls = model_class(model)
     specs['initial_state'] = ParamSpec(
         [float(v) for v in cls(None).default_initial_state()],
         f'initial state ({", ".join(cls.state_names)}), SI units')
@@ -97,7 +104,8 @@ def plant_defaults(model: str = 'pmsm') -> dict[str, ParamSpec]:
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """The validated plant settings that are not part of the simulator itself."""
+    """A plant section resolved once: the node-level settings, the model class and the flat
+    resolved values (defaults filled in) the simulator is built from."""
 
     model: str
     rate_hz: float
@@ -109,6 +117,8 @@ class PlantConfig:
     wait_for_commander: bool
     min_subscribers: int
     realtime_priority: int
+    model_cls: type[PlantModel]
+    values: dict[str, Any]
 
 
 def _typed(name: str, value: Any, default: Any) -> Any:
@@ -167,7 +177,8 @@ def plant_config(values: Mapping[str, Any]) -> tuple[PlantConfig, dict[str, Any]
     model = values.get('model', 'pmsm')
     if not isinstance(model, str):
         raise ParameterError(f'model must be a string, got {model!r}')
-    resolved = resolve(values, plant_defaults(model))
+    cls = model_class(model)
+    resolved = resolve(values, _specs(model, cls))
     if resolved['clock_mode'] not in CLOCK_MODES:
         raise ParameterError(
             f'clock_mode must be one of {", ".join(CLOCK_MODES)}; got {resolved["clock_mode"]!r}')
@@ -178,7 +189,8 @@ def plant_config(values: Mapping[str, Any]) -> tuple[PlantConfig, dict[str, Any]
                       duration_s=resolved['duration_s'],
                       wait_for_commander=resolved['wait_for_commander'],
                       min_subscribers=resolved['min_subscribers'],
-                      realtime_priority=resolved['realtime_priority'])
+                      realtime_priority=resolved['realtime_priority'],
+                      model_cls=cls, values=resolved)
     return cfg, resolved
 
 
@@ -193,7 +205,7 @@ def build_plant(values: Mapping[str, Any]) -> tuple[PlantConfig, PlantSimulator]
         ParameterError: naming the first invalid parameter.
     """
     cfg, resolved = plant_config(values)
-    cls = model_class(cfg.model)
+    cls = cfg.model_cls
     model = cls(cls.params_type(**_section(resolved, 'physics')))
     deadzone = DeadZone(**_section(resolved, 'deadzone'))
     sensors = SensorConfig(**_section(resolved, 'sensors'))

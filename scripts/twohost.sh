@@ -100,13 +100,13 @@ run() {
     up "$NAME"
     "$PY" - "$WORK/params.yaml" "$duration" <<'EOF'
 import sys
-from dz_control.tools.run import _write_params_file
+from dz_control.ros.compose import write_params_file
 from dz_control.scenario import load_scenario
 s = load_scenario('pmsm')
 s['plant'].update(clock_mode='realtime', duration_s=float(sys.argv[2]), min_subscribers=2,
                   realtime_priority=0)
 s['controller'].update(realtime_priority=0, busy_poll_s=0.0)
-_write_params_file(__import__('pathlib').Path(sys.argv[1]), s)
+write_params_file(__import__('pathlib').Path(sys.argv[1]), s)
 EOF
     local remap=()
     # "$0 exec" execs into ip netns exec, which execs the program: $! is the node's pid.

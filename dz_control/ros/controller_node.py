@@ -30,11 +30,9 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
-from dz_control.config import build_control_law, controller_defaults, controller_gains
-from dz_control.inverse import DeadZoneEstimate
+from dz_control.config import build_control_law, controller_config, controller_defaults
 from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
-from dz_plant.config import resolve
-from dz_plant.errors import ParameterError
+from dz_plant.errors import ParameterError, report_error
 from dz_plant.rt import set_realtime_priority
 from dz_plant.ros.qos import STATE_QOS
 from dz_plant.ros.params import SchemaNode
@@ -72,9 +70,10 @@ class ControllerNode(SchemaNode):
                  parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
                  **kwargs: Any) -> None:
         super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
-        name, self._specs, values = self.declare_selected_schema(
-            'controller', 'afrc', controller_defaults)
-        self.law, self._values = build_control_law(values)
+        name, _, values = self.declare_selected_schema('controller', 'afrc', controller_defaults)
+        self.config = controller_config(values)
+        self._values = self.config.values
+        self.law, _ = build_control_law(self.config)
         self.command_timeout_s = float(self._values['command_timeout_s'])
         self.actuated_name: str | None = None
         self.answered = 0
@@ -160,20 +159,16 @@ class ControllerNode(SchemaNode):
         if frozen:
             return SetParametersResult(successful=False,
                                        reason=f'read-only while running: {", ".join(frozen)}')
-        values = dict(self._values)
-        values.update(changes)
         try:
-            resolved = resolve(values, self._specs)
-            gains = controller_gains(resolved['controller'], resolved)
-            estimate = DeadZoneEstimate(**{k[9:]: v for k, v in resolved.items()
-                                           if k.startswith('deadzone.')})
-            self.law.controller.set_params(gains)
+            config = self.config.with_changes(changes)
+            self.law.controller.set_params(config.gains)
         except (ParameterError, TypeError) as err:
             return SetParametersResult(successful=False, reason=str(err))
-        self.law.estimate = estimate
-        self.law.k_dz = float(resolved['k_dz'])
-        self.command_timeout_s = float(resolved['command_timeout_s'])
-        self._values = resolved
+        self.law.estimate = config.estimate
+        self.law.k_dz = float(config.values['k_dz'])
+        self.command_timeout_s = float(config.values['command_timeout_s'])
+        self.config = config
+        self._values = config.values
         return SetParametersResult(successful=True)
 
 
@@ -187,9 +182,8 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = ControllerNode()
     except ParameterError as err:
-        print(f'controller: invalid parameter: {err}', file=sys.stderr)
         rclpy.try_shutdown()
-        return 2
+        return report_error('controller', err)
     priority = int(node._values['realtime_priority'])
     if priority > 0:
         why = set_realtime_priority(priority)

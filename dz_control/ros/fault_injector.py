@@ -41,7 +41,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
 from dz_control.ros.spinner import DirectSpinner
-from dz_plant.errors import ParameterError
+from dz_plant.errors import ParameterError, report_error
 from dz_plant.ros.qos import STATE_QOS
 from dz_plant.ros.params import SchemaNode
 
@@ -297,9 +297,8 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = FaultInjector()
     except ParameterError as err:
-        print(f'fault_injector: invalid parameter: {err}', file=sys.stderr)
         rclpy.try_shutdown()
-        return 2
+        return report_error('fault_injector', err)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     topic = node.resolve_topic_name(node.get_parameter('input_topic').value)

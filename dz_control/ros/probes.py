@@ -20,6 +20,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from dz_control.bag import BagReader
+from dz_control.errors import RunError
 from dz_control.procfs import cpu_seconds, rss_mb
 from dz_control.ros.compose import parse_diagnostics, write_params_file
 from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
@@ -86,7 +87,7 @@ def realtime_once(sections: dict[str, dict[str, Any]], workdir: Path) -> dict[st
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     if not final:
-        raise RuntimeError('the plant published no final diagnostics (did it start?)')
+        raise RunError('the plant published no final diagnostics (did it start?)')
     ticks = int(final['ticks'])
     missed = int(final['missed_commands'])
     out = {
@@ -169,7 +170,7 @@ def recording_once(rate_hz: float, seconds: float, workdir: Path) -> tuple[int, 
         deadline = time.monotonic() + 30.0
         while any(p.get_subscription_count() == 0 for p in pubs):
             if time.monotonic() > deadline:
-                raise RuntimeError('the recorder never subscribed')
+                raise RunError('the recorder never subscribed')
             time.sleep(0.05)
         msgs = [JointState(name=['motor'], position=[0.1], velocity=[0.2], effort=[0.3]),
                 JointState(name=['motor'], effort=[0.05]),

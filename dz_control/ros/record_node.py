@@ -42,8 +42,10 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, Q
                                 QosTime)
 
 from dz_control.bag import BagError, BagWriter, header_stamp_ns, typestore
-from dz_plant.errors import ParameterError
+from dz_control.errors import RecordingError
+from dz_plant.errors import ParameterError, report_error
 from dz_plant.ros.params import SchemaNode
+from dz_plant.ros.take import take_all
 
 __all__ = ['DEFAULT_TOPICS', 'KNOWN_TYPES', 'Recorder', 'TopicStats', 'main']
 
@@ -95,7 +97,7 @@ class TopicStats:
     _stamped: bool = field(default=False, repr=False)
     _periodic: bool = field(default=False, repr=False)
     _topic_id: int = field(default=0, repr=False)
-    _take: Any = field(default=None, repr=False)
+    _sub: Any = field(default=None, repr=False)
 
     def summary(self) -> dict[str, int | str]:
         """The counters as a plain dict (for YAML and JSON)."""
@@ -273,7 +275,7 @@ class Recorder(SchemaNode):
             cls, topic, lambda data, info, s=stats: self._on_message(s, data, info), qos,
             raw=True)
         self._subs[topic] = sub
-        stats._take = lambda s=sub: self._take(s)
+        stats._sub = sub
 
     def _discover(self) -> None:
         if not self._pending:
@@ -300,19 +302,8 @@ class Recorder(SchemaNode):
         # Drain what else is queued on this subscription in the same callback: an executor
         # round trip costs ~100 us in rclpy, ten times the write, so without this the recorder
         # falls behind at ~8k msg/s (measured; see bags/README.md).
-        for _ in range(self._drain):
-            taken = stats._take()
-            if taken is None:
-                break
-            self._write(stats, taken[0], taken[1])
-
-    @staticmethod
-    def _take(sub: Any) -> tuple[bytes, Mapping[str, int]] | None:
-        try:
-            with sub.handle:
-                return sub.handle.take_message(sub.msg_type, True)
-        except Exception:  # noqa: BLE001 (destroyed handle at shutdown: stop draining)
-            return None
+        for data, info in take_all(stats._sub, self._drain):
+            self._write(stats, data, info)
 
     def _write(self, stats: TopicStats, data: bytes, info: Mapping[str, int]) -> None:
         log_time = info.get('received_timestamp') or time.time_ns()
@@ -337,13 +328,13 @@ class Recorder(SchemaNode):
                 stats.received -= 1
                 raise self._write_failed(err) from None
 
-    def _write_failed(self, err: OSError) -> BagError:
+    def _write_failed(self, err: OSError) -> RecordingError:
         """Stop recording after a failed write (disk full, I/O error): say so, loudly, once."""
         self._closed = True
         self.error = (f'cannot write the bag {self.bag_path}: {err}; recording stopped, the bag '
                       'keeps the messages up to its last complete chunk (BagReader recovers them)')
         self.get_logger().error(self.error)
-        return BagError(self.error)
+        return RecordingError(self.error)
 
     @staticmethod
     def _check_stamp(stats: TopicStats, data: bytes) -> None:
@@ -457,9 +448,8 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = Recorder()
     except (ParameterError, BagError) as err:
-        print(f'record: {err}', file=sys.stderr)
         rclpy.try_shutdown()
-        return 2
+        return report_error('record', err)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
@@ -471,8 +461,8 @@ def main(args: list[str] | None = None) -> int:
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except BagError as err:
-        print(f'record: {err}', file=sys.stderr)
+    except RecordingError as err:
+        report_error('record', err)
     finally:
         # rclpy's SIGINT/SIGTERM handlers shut the context down; the bag is closed regardless.
         node.close()

@@ -22,6 +22,8 @@ from rclpy.executors import Executor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 
+from dz_plant.ros.take import take
+
 __all__ = ['DirectSpinner', 'hot_subscriptions']
 
 
@@ -66,8 +68,7 @@ class DirectSpinner:
     def _poll_once(self) -> int:
         n = 0
         for sub in self.subscriptions:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            taken = take(sub)
             if taken is not None:
                 if sub._callback_type is Subscription.CallbackType.MessageOnly:
                     sub.callback(taken[0])

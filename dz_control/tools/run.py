@@ -1,171 +1,38 @@
-"""``dz-run``: the main job. Plant + controller closed loop through ROS 2, summary, recording.
+"""``dz-run``: the main job and its subcommands.
 
-``dz-run [SCENARIO]`` (default ``pmsm``) reads ``config/<SCENARIO>.yaml``, starts the plant and
-controller nodes in this process on one executor, runs for the scenario's ``run.duration_s`` of
-sim time, and prints the summary (tracking RMSE, max error, control RMSE, command total
-variation, late and rejected counts). Options override the file.
-
-One process with one executor: in lockstep the loop is a ping-pong of callbacks, and keeping
-both nodes in one process removes a process hop without changing what crosses DDS (the
-messages still go through the middleware, so a bag and the timing are those of the real
-interfaces). A run never hangs: a node that does not come up, or a loop that stops advancing
-for ``--stall-timeout`` seconds, ends the run with a clear error and exit code 1.
+* ``dz-run [SCENARIO] [options]``: one closed-loop run, plant + controller through ROS 2, with
+  its bag and summary (:mod:`dz_control.tools.experiment`);
+* ``dz-run sweep ...``: a Monte Carlo sweep, offline (:mod:`dz_control.tools.sweep`);
+* ``dz-run reproduce ...``: the three papers' experiments and their report
+  (:mod:`dz_control.tools.reproduce`).
 """
 from __future__ import annotations
 
-import argparse
-import copy
-import math
 import sys
-import tempfile
 from collections.abc import Sequence
-from datetime import datetime, timezone
-from pathlib import Path
-from typing import Any
 
-from dz_control.errors import DzControlError, RunError
-from dz_control.fileio import write_json_atomic
-from dz_control.ros.compose import SUMMARY_KEYS, RunResult, identify_deadzone, run_scenario
-from dz_control.scenario import apply_overrides, load_scenario, scenario_path
-from dz_plant.errors import ParameterError
-
-__all__ = ['format_summary', 'main']
-
-
-def _apply_overrides(sections: dict[str, dict[str, Any]], args: argparse.Namespace) -> None:
-    plant = sections.setdefault('plant', {})
-    run = sections.setdefault('run', {})
-    if args.duration is not None:
-        run['duration_s'] = args.duration
-    apply_overrides(sections, controller=args.controller, inverse=args.inverse,
-                    clock_mode=args.clock_mode, sets=args.set or [])
-    duration = run.get('duration_s', 10.0)
-    if not isinstance(duration, (int, float)) or not (math.isfinite(duration) and duration > 0):
-        raise ParameterError(f'run.duration_s must be > 0, got {duration!r}')
-    run['duration_s'] = float(duration)
-    plant['duration_s'] = float(duration)
-
-
-def format_summary(result: RunResult) -> str:
-    """A small aligned table of the summary."""
-    s = result.summary
-    rows = [
-        ('scenario', result.scenario),
-        ('controller + inverse', f'{s["controller"]} + {s["inverse"]}'),
-        ('clock mode', s['clock_mode']),
-        ('sim time (s)', f'{s["duration_s"]:g} ({s["steps"]} steps, {s["wall_s"]:.2f} s wall, '
-                         f'{s["steps_per_s"]:.0f} steps/s)'),
-        ('tracking RMSE', f'{s["tracking_rmse"]:.4e}'),
-        ('max |error|', f'{s["max_error"]:.4e}'),
-        ('final |error|', f'{s["final_error"]:.4e}'),
-        ('control RMSE (u)', f'{s["control_rmse"]:.4e}'),
-        ('command TV (V)', f'{s["tv_command"]:.4e}'),
-        ('chattering (1/s)', f'{s["chattering"]:.1f}'),
-        ('late', str(s['late'])),
-        ('rejected', str(s['rejected'])),
-    ]
-    width = max(len(r[0]) for r in rows)
-    return '\n'.join(f'{k:<{width}}  {v}' for k, v in rows)
-
-
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='dz-run', description=__doc__.split('\n\n')[0])
-    p.add_argument('scenario', nargs='?', default='pmsm',
-                   help='scenario name in config/ (pmsm, cart_pendulum, furuta, delay_example_1, '
-                        'delay_example_2) or a parameter file path')
-    p.add_argument('--duration', type=float, help='sim time to run (s); overrides run.duration_s')
-    p.add_argument('--clock-mode', choices=('realtime', 'lockstep'))
-    p.add_argument('--controller', help='pd_gravity | pddz | backstepping | arc | afrc')
-    p.add_argument('--inverse', help='none | nonsmooth | smooth')
-    p.add_argument('--set', action='append', metavar='NODE.PARAM=VALUE',
-                   help='override any parameter, e.g. --set controller.k_dz=200 (repeatable)')
-    p.add_argument('--json', metavar='PATH', help='write the summary as JSON (atomically)')
-    p.add_argument('--out', metavar='DIR', help='output directory (default bags/<scenario>-<UTC>)')
-    p.add_argument('--no-record', action='store_true', help='do not write a run directory')
-    p.add_argument('--identify', action='store_true',
-                   help='commission first: identify the dead-zone on the blocked rotor, then run '
-                        'with the identified estimates (and once with the configured ones)')
-    p.add_argument('--stall-timeout', type=float, default=10.0,
-                   help='fail when the loop makes no progress for this long (s)')
-    return p
+__all__ = ['main']
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``dz-run``. Returns 0 on success, 1 on a run error, 2 on bad parameters.
+    """Entry point of ``dz-run``; returns the exit code (see :mod:`dz_plant.errors`).
 
     ``dz-run reproduce ...`` and ``dz-run sweep ...`` dispatch to the reproduction report
-    (:mod:`dz_control.tools.reproduce`) and the Monte Carlo sweep (:mod:`dz_control.tools.sweep`).
+    (:mod:`dz_control.tools.reproduce`) and the Monte Carlo sweep (:mod:`dz_control.tools.sweep`);
+    anything else is one closed-loop run (:mod:`dz_control.tools.experiment`).
+
+    The subcommand's module is imported only when it is chosen: ``sweep`` is offline and must
+    not load ROS, which the closed-loop run and the reproduction need.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ['reproduce']:
-        from dz_control.tools.reproduce import main as reproduce_main
+        from dz_control.tools.reproduce.cli import main as reproduce_main
         return reproduce_main(argv[1:])
     if argv[:1] == ['sweep']:
         from dz_control.tools.sweep import main as sweep_main
         return sweep_main(argv[1:])
-    args = _parser().parse_args(argv)
-    try:
-        sections = load_scenario(args.scenario)
-        _apply_overrides(sections, args)
-        name = Path(args.scenario).stem if scenario_path(args.scenario).exists() else args.scenario
-        out_dir = None
-        if not args.no_record:
-            stamp = datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')
-            out_dir = Path(args.out) if args.out else Path('bags') / f'{name}-{stamp}'
-        identified = None
-        if args.identify:
-            # Written beside, not into, the run directory: the bag writer creates that one.
-            params_file = Path(tempfile.mkdtemp(prefix='dz-id-')) / 'identified_deadzone.yaml'
-            fit = identify_deadzone(sections, params_file)
-            print(f'identified dead-zone ({params_file}):')
-            for key in ('m_p', 'b_p', 'm_n', 'b_n'):
-                low, high = fit.ci[key]
-                print(f'  {key} = {getattr(fit, key):.6g}  95% CI [{low:.6g}, {high:.6g}]  '
-                      f'(configured {sections["controller"].get(f"deadzone.{key}")})')
-            # The same run with the configured (true) estimates, for comparison.
-            truth = run_scenario(name, copy.deepcopy(sections), stall_timeout_s=args.stall_timeout)
-            identified = {'configured': {k: truth.summary[k] for k in SUMMARY_KEYS},
-                          'fit': {k: getattr(fit, k) for k in ('m_p', 'b_p', 'm_n', 'b_n')},
-                          'ci': {k: list(v) for k, v in fit.ci.items()},
-                          'r_squared': fit.r_squared, 'parameter_file': str(params_file)}
-            sections['controller'].update(
-                load_scenario(params_file)['controller'])
-            param_files = [scenario_path(args.scenario), params_file]
-        else:
-            param_files = [scenario_path(args.scenario)]
-        result = run_scenario(name, sections, stall_timeout_s=args.stall_timeout,
-                              out_dir=out_dir, record=out_dir is not None,
-                              param_files=param_files)
-        if identified is not None:
-            if out_dir is not None:
-                import shutil
-                shutil.copy2(params_file, out_dir / params_file.name)
-                identified['parameter_file'] = str(out_dir / params_file.name)
-            result.summary['identification'] = identified
-    except ParameterError as err:
-        print(f'dz-run: invalid parameter: {err}', file=sys.stderr)
-        return 2
-    except RunError as err:
-        print(f'dz-run: run failed: {err}', file=sys.stderr)
-        return 1
-    except (DzControlError, OSError) as err:  # BagError, IdentificationError, disk errors
-        print(f'dz-run: {type(err).__name__}: {err}', file=sys.stderr)
-        return 1
-    print(format_summary(result))
-    if 'identification' in result.summary:
-        conf = result.summary['identification']['configured']
-        print('tracking with configured estimates: RMSE '
-              f'{conf["tracking_rmse"]:.4e}, max {conf["max_error"]:.4e}; with identified '
-              f'estimates (above): RMSE {result.summary["tracking_rmse"]:.4e}')
-    summary = {k: result.summary[k] for k in result.summary}
-    if result.out_dir is not None:
-        write_json_atomic(result.out_dir / 'summary.json', summary)
-        print(f'outputs: {result.out_dir}/ (rosbag2 MCAP bag + summary.json); analyze with '
-              f'dz-analyze {result.out_dir}')
-    if args.json:
-        write_json_atomic(args.json, summary)
-        print(f'summary JSON: {args.json}')
-    return 0
+    from dz_control.tools.experiment import main as run_main
+    return run_main(argv)
 
 
 if __name__ == '__main__':

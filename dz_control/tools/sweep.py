@@ -2,13 +2,12 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 
 from dz_control.fileio import write_json_atomic
 from dz_control.scenario import apply_overrides, load_scenario
 from dz_control.sweep import PRESETS, Distribution, parse_distribution, sweep
-from dz_plant.errors import ParameterError
+from dz_plant.errors import DzServoError, ParameterError, report_error
 
 __all__ = ['main']
 
@@ -69,9 +68,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             dists = {k: Distribution('rel', -0.2, 0.2) for k in PRESETS['deadzone_error']}
         result = sweep(sections, dists, args.runs, args.seed, duration_s=args.duration,
                        chunk=args.chunk)
-    except ParameterError as err:
-        print(f'dz-run sweep: {err}', file=sys.stderr)
-        return 2
+    except (DzServoError, OSError) as err:
+        return report_error('dz-run sweep', err)
     result.scenario = args.scenario
     print(result.table())
     if args.json:

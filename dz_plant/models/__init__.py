@@ -1,25 +1,22 @@
 """Plant models and their registry (the plant node's ``model`` parameter)."""
 from __future__ import annotations
 
-import importlib
-
-from dz_plant.errors import ParameterError
 from dz_plant.models.base import PlantModel, validate_params
+from dz_plant.registry import Registry
 
-__all__ = ['MODEL_NAMES', 'PlantModel', 'model_class', 'make_model', 'validate_params']
+__all__ = ['MODEL_NAMES', 'MODELS', 'PlantModel', 'model_class', 'make_model', 'validate_params']
 
-# Registry: model name -> 'module:Class'. Imported lazily so that a model's module is only loaded
-# when it is used.
-_REGISTRY: dict[str, str] = {
+#: Model name -> class, imported when first used.
+MODELS = Registry('model', {
     'pmsm': 'dz_plant.models.pmsm:PMSM',
     'cart_pendulum': 'dz_plant.models.pendulum:CartPendulum',
     'furuta': 'dz_plant.models.pendulum:Furuta',
     'delay_example_1': 'dz_plant.models.delay:DelayExample1',
     'delay_example_2': 'dz_plant.models.delay:DelayExample2',
-}
+})
 
 #: The valid values of the ``model`` parameter.
-MODEL_NAMES: tuple[str, ...] = tuple(_REGISTRY)
+MODEL_NAMES: tuple[str, ...] = MODELS.names
 
 
 def model_class(name: str) -> type[PlantModel]:
@@ -28,13 +25,7 @@ def model_class(name: str) -> type[PlantModel]:
     Raises:
         ParameterError: if ``name`` is not a registered model.
     """
-    try:
-        target = _REGISTRY[name]
-    except KeyError:
-        raise ParameterError(
-            f'model must be one of {", ".join(MODEL_NAMES)}; got {name!r}') from None
-    module, cls = target.split(':')
-    return getattr(importlib.import_module(module), cls)
+    return MODELS.load(name)
 
 
 def make_model(name: str, params: object | None = None) -> PlantModel:

@@ -1,7 +1,8 @@
 """The interface every plant model implements.
 
-A model is a set of ODEs ``x' = f(t, x, u, params)`` (optionally with a delayed state) plus the
-layout of its state: which entries are published as joint positions and velocities, and which
+A model is a set of ODEs ``x' = model.dynamics(t, x, u, x_delayed)``, its physical parameters
+held by the model object (``model.params``, a dataclass) and ``x_delayed`` the state at
+``t - delay_s`` for the delay models (``None`` otherwise), plus the layout of its state: which entries are published as joint positions and velocities, and which
 joint carries the actuator. ``u`` is the actuator effort *after* the dead-zone (N m or N, or the
 dimensionless ``u(v)`` of paper 001).
 

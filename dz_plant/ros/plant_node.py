@@ -24,7 +24,6 @@ Clock modes:
 """
 from __future__ import annotations
 
-import math
 import signal
 import sys
 import threading
@@ -32,10 +31,10 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
@@ -45,10 +44,12 @@ from std_srvs.srv import SetBool, Trigger
 
 from dz_plant.config import build_plant, plant_defaults
 from dz_plant.deadzone import DeadZone
-from dz_plant.errors import CommandError, ParameterError
+from dz_plant.drive import CommandGate, TimingStats, Watchdog
+from dz_plant.errors import CommandError, ParameterError, report_error
 from dz_plant.rt import set_realtime_priority
 from dz_plant.ros.params import SchemaNode
 from dz_plant.ros.qos import STATE_QOS, ns_to_stamp, stamp_to_ns
+from dz_plant.ros.take import take_all
 
 __all__ = ['PlantNode', 'main']
 
@@ -56,58 +57,6 @@ __all__ = ['PlantNode', 'main']
 _SLEEP_MARGIN_NS = 150_000
 #: Re-anchor the realtime schedule when a tick is this late (ns), rather than catching up.
 _MAX_BEHIND_NS = 20_000_000
-
-class _Histogram:
-    """Fixed-memory distribution of durations: 1 us bins up to 100 ms, plus the exact maximum.
-
-    Percentiles over a whole run (a 10-minute soak has 1.2 million ticks) at a constant 800 kB,
-    so the node's memory stays flat however long it runs.
-    """
-
-    BINS = 100_000
-
-    def __init__(self) -> None:
-        self.counts = np.zeros(self.BINS, dtype=np.int64)
-        self.n = 0
-        self.max_ns = 0
-
-    def add(self, ns: int) -> None:
-        self.counts[min(max(ns, 0) // 1000, self.BINS - 1)] += 1
-        self.n += 1
-        if ns > self.max_ns:
-            self.max_ns = ns
-
-    def summary_us(self) -> tuple[float, float, float]:
-        """``(p50, p99, max)`` in microseconds (bin centres, 1 us resolution)."""
-        if not self.n:
-            return (math.nan, math.nan, math.nan)
-        cdf = np.cumsum(self.counts)
-        p50, p99 = (float(np.searchsorted(cdf, q * self.n)) + 0.5 for q in (0.5, 0.99))
-        return (p50, p99, self.max_ns / 1e3)
-
-
-class _Stats:
-    """Timing statistics of a run: tick lateness (jitter), command latency, achieved rate."""
-
-    def __init__(self) -> None:
-        self.jitter = _Histogram()
-        self.latency = _Histogram()
-        self.first_tick_ns: int | None = None
-        self.last_tick_ns = 0
-        self.ticks = 0
-
-    def tick(self, now_ns: int, lateness_ns: int) -> None:
-        if self.first_tick_ns is None:
-            self.first_tick_ns = now_ns
-        self.last_tick_ns = now_ns
-        self.ticks += 1
-        self.jitter.add(lateness_ns)
-
-    def rate_hz(self) -> float:
-        if self.first_tick_ns is None or self.ticks < 2:
-            return math.nan
-        return (self.ticks - 1) * 1e9 / (self.last_tick_ns - self.first_tick_ns)
-
 
 class PlantNode(SchemaNode):
     """Servo-drive plant emulator node (see the module docstring).
@@ -136,19 +85,16 @@ class PlantNode(SchemaNode):
         self.lockstep = self.config.clock_mode == 'lockstep'
 
         self._lock = threading.RLock()  # guards the simulator against service callbacks
-        self.rejected = 0          # malformed / non-finite / unknown-joint commands
-        self.stale = 0             # valid commands not applied: wrong step, repeated, or older
+        self.gate = CommandGate(self.actuated_name, self.period_ns)
+        self.watchdog = Watchdog(self.config.command_timeout_s)
         self.late_ticks = 0        # realtime ticks that started more than one period late
         self.missed_commands = 0   # realtime ticks with no fresh answer to the previous state
         self.overruns = 0          # realtime schedule re-anchored after a stall > 20 ms
-        self.torque_off = False
         self.error: str | None = None
         self.finished: Future = Future()
-        self._stats = _Stats()
+        self._stats = TimingStats()
         self._publish_wall_ns: dict[int, int] = {}
         self._voltage = 0.0
-        self._command_step = -1
-        self._last_valid_wall_ns: int | None = None
         self._waiting_since_ns = time.monotonic_ns()
         self._started = False
 
@@ -183,6 +129,21 @@ class PlantNode(SchemaNode):
             f'plant ready: model={model}, {self.config.rate_hz:g} Hz, {self.config.clock_mode}, '
             f'joints={self.joint_names}')
 
+    @property
+    def rejected(self) -> int:
+        """Malformed commands (see :class:`~dz_plant.drive.CommandGate`)."""
+        return self.gate.rejected
+
+    @property
+    def stale(self) -> int:
+        """Valid commands not applied (see :class:`~dz_plant.drive.CommandGate`)."""
+        return self.gate.stale
+
+    @property
+    def torque_off(self) -> bool:
+        """The watchdog's verdict (realtime)."""
+        return self.watchdog.torque_off
+
     # -- publishing -----------------------------------------------------------------------
     def _publish_state(self) -> None:
         m = self.sim.measure()
@@ -215,29 +176,17 @@ class PlantNode(SchemaNode):
             self.finished.set_result(self.error is None)
 
     # -- commands -------------------------------------------------------------------------
-    def _validate(self, msg: JointState) -> float:
-        if list(msg.name) != [self.actuated_name]:
-            raise CommandError(f'command names {list(msg.name)} must be [{self.actuated_name!r}]')
-        if len(msg.effort) != 1:
-            raise CommandError(f'command must carry 1 voltage in effort, got {len(msg.effort)}')
-        v = float(msg.effort[0])
-        if not math.isfinite(v):
-            raise CommandError(f'command voltage must be finite, got {v}')
-        return v
-
     def _on_command(self, msg: JointState) -> None:
         now = time.monotonic_ns()
+        gate = self.gate
         try:
-            v = self._validate(msg)
+            v = gate.validate(msg.name, msg.effort)
         except CommandError as err:
-            self.rejected += 1
-            if self.rejected <= 5 or self.rejected % 1000 == 0:
-                self.get_logger().warning(f'rejected command #{self.rejected}: {err}')
+            if gate.rejected <= 5 or gate.rejected % 1000 == 0:
+                self.get_logger().warning(f'rejected command #{gate.rejected}: {err}')
             return
-        ns = stamp_to_ns(msg.header.stamp)
-        step, rem = divmod(ns, self.period_ns)
-        if rem != 0:
-            self.stale += 1
+        step = gate.step_of(stamp_to_ns(msg.header.stamp))
+        if step is None:
             return
         sent = self._publish_wall_ns.get(step)
         if sent is not None:
@@ -246,8 +195,10 @@ class PlantNode(SchemaNode):
             with self._lock:
                 if self._done() or self.error is not None:
                     return  # the run is over: the answer to the final state is not applied
-                if not self._started or step != self.sim.step_index:
-                    self.stale += 1
+                if not self._started:
+                    gate.stale += 1
+                    return
+                if not gate.lockstep_accepts(step, self.sim.step_index):
                     return
                 self.sim.step(v)
                 self._waiting_since_ns = time.monotonic_ns()
@@ -255,16 +206,10 @@ class PlantNode(SchemaNode):
                 if self._done():
                     self._finish()
             return
-        # realtime: keep the newest valid command; older answers, repeated answers (duplicates)
-        # and answers to a state not published yet (it answers nothing, and holding it would
-        # make every later valid answer look old) are counted and dropped.
         with self._lock:
-            if step <= self._command_step or step > self.sim.step_index:
-                self.stale += 1
-                return
-            self._voltage = v
-            self._command_step = step
-            self._last_valid_wall_ns = now
+            if gate.realtime_accepts(step, self.sim.step_index):
+                self._voltage = v
+                self.watchdog.feed(now)
 
     # -- lockstep ---------------------------------------------------------------------------
     def _lockstep_start(self) -> None:
@@ -337,17 +282,13 @@ class PlantNode(SchemaNode):
             if lateness > period:
                 self.late_ticks += 1
             with self._lock:
-                if self._command_step != self.sim.step_index:
+                if self.gate.newest_step != self.sim.step_index:
                     self.missed_commands += 1
-                timeout_ns = self.config.command_timeout_s * 1e9
-                silent = (self._last_valid_wall_ns is None
-                          or now - self._last_valid_wall_ns > timeout_ns)
-                if silent != self.torque_off:
-                    self.torque_off = silent
+                if self.watchdog.check(now):
                     self.get_logger().warning(
-                        'watchdog: no valid command, torque off' if silent
+                        'watchdog: no valid command, torque off' if self.watchdog.torque_off
                         else 'watchdog: commands resumed, torque on')
-                self.sim.step(self._voltage, enabled=not self.torque_off)
+                self.sim.step(self._voltage, enabled=not self.watchdog.torque_off)
                 self._publish_state()
                 done = self._done()
             if done:
@@ -361,22 +302,14 @@ class PlantNode(SchemaNode):
         The executor may take the same subscription concurrently; both paths end in
         :meth:`_on_command` under the lock, and rcl hands each message to exactly one taker.
         """
-        handle = self._cmd_sub.handle
-        while True:
-            try:
-                with handle:
-                    taken = handle.take_message(JointState, False)
-            except Exception:  # noqa: BLE001 - subscription destroyed at shutdown
-                return
-            if taken is None:
-                return
-            self._on_command(taken[0])
+        for msg, _ in take_all(self._cmd_sub):
+            self._on_command(msg)
 
     # -- services and parameters ---------------------------------------------------------------
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         with self._lock:
             self.sim.reset()
-            self._command_step = -1
+            self.gate.reset()
             self._voltage = 0.0
             if self.lockstep and self._started:
                 self._waiting_since_ns = time.monotonic_ns()
@@ -414,6 +347,7 @@ class PlantNode(SchemaNode):
         with self._lock:
             self.sim.deadzone = dz
             self.config = cfg
+            self.watchdog.timeout_s = cfg.command_timeout_s
             self._values = values
         return SetParametersResult(successful=True)
 
@@ -427,7 +361,7 @@ class PlantNode(SchemaNode):
         status.hardware_id = self.sim.model.name
         if self.error is not None:
             status.level, status.message = DiagnosticStatus.ERROR, self.error
-        elif self.torque_off:
+        elif self.watchdog.torque_off:
             status.level, status.message = DiagnosticStatus.WARN, 'torque off: command timeout'
         else:
             status.level, status.message = DiagnosticStatus.OK, 'running'
@@ -437,8 +371,9 @@ class PlantNode(SchemaNode):
             'jitter_p50_us': f'{jit[0]:.1f}', 'jitter_p99_us': f'{jit[1]:.1f}',
             'jitter_max_us': f'{jit[2]:.1f}', 'latency_p50_us': f'{lat[0]:.1f}',
             'latency_p99_us': f'{lat[1]:.1f}', 'late_ticks': self.late_ticks,
-            'missed_commands': self.missed_commands, 'rejected_commands': self.rejected,
-            'stale_commands': self.stale, 'overruns': self.overruns, 'watchdog': 'torque_off' if self.torque_off else 'ok',
+            'missed_commands': self.missed_commands, 'rejected_commands': self.gate.rejected,
+            'stale_commands': self.gate.stale, 'overruns': self.overruns,
+            'watchdog': 'torque_off' if self.watchdog.torque_off else 'ok',
             'rotor_locked': self.sim.locked, 'final': final,
         }
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
@@ -449,12 +384,11 @@ class PlantNode(SchemaNode):
 
     def counters(self) -> dict[str, int]:
         """Counts for summaries: rejected, stale (wrong step), late ticks, missed commands."""
-        return {'rejected': self.rejected, 'stale': self.stale, 'late': self.late_ticks,
+        return {'rejected': self.gate.rejected, 'stale': self.gate.stale, 'late': self.late_ticks,
                 'missed': self.missed_commands, 'overruns': self.overruns}
 
     def flush(self, timeout_s: float) -> None:
         """Wait until subscribers acknowledged what was published (reliable QoS), or timeout."""
-        from rclpy.duration import Duration
         for pub in (self._state_pub, self._diag_pub):
             try:
                 pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9)))
@@ -481,9 +415,8 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = PlantNode()
     except ParameterError as err:
-        print(f'plant: invalid parameter: {err}', file=sys.stderr)
         rclpy.try_shutdown()
-        return 2
+        return report_error('plant', err)
     if node.config.clock_mode == 'realtime' and node.config.realtime_priority > 0:
         why = set_realtime_priority(node.config.realtime_priority)
         node.get_logger().info(why or f'SCHED_FIFO priority {node.config.realtime_priority}')

@@ -55,7 +55,8 @@ def test_dz_run_main_writes_summary_json_and_bag(tmp_path):
     import json
 
     from dz_control.analysis import compute_metrics, load_run
-    from dz_control.tools.run import SUMMARY_KEYS, main
+    from dz_control.ros.compose import SUMMARY_KEYS
+    from dz_control.tools.run import main
     out = tmp_path / 'run'
     assert main(['pmsm', '--duration', '0.5', '--out', str(out), '--json',
                  str(tmp_path / 's.json')]) == 0

@@ -863,7 +863,7 @@ def test_disk_full_ends_the_run_with_a_clear_error(tmp_path):
                               capture_output=True, text=True, timeout=100)
         assert proc.returncode == 1, (proc.stdout[-2000:], proc.stderr[-2000:])
         last = proc.stderr.strip().splitlines()[-1]
-        assert last.startswith(f'dz-run: BagError: cannot write the bag {out}: '), last
+        assert last.startswith(f'dz-run: recording failed: cannot write the bag {out}: '), last
         assert 'No space left on device' in last and 'recording stopped' in last, last
         assert 'Traceback' not in proc.stderr, proc.stderr[-3000:]
         reader = BagReader(out)

@@ -25,17 +25,24 @@ import os
 import statistics
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rosbags.typesys import Stores, get_typestore
 
+from dz_control.bag import BagWriter
+from dz_control.errors import report_error
 from dz_control.fileio import write_json_atomic
 from dz_control.ros.compose import run_scenario
 from dz_control.ros.probes import lockstep_trivial_once, realtime_once, recording_once
 from dz_control.scenario import apply_overrides, load_scenario
+from dz_control.tools.bench.offline import bench_batch, bench_single_run
+from dz_plant.errors import DzServoError
+from dz_plant.rt import set_realtime_priority
 
 __all__ = ['bench_lockstep', 'bench_realtime', 'bench_recording', 'main', 'spread']
 
@@ -72,12 +79,10 @@ def platform_lateness(seconds: float = 4.0, priority: int = 0,
     this baseline is already late, no design of the nodes can be on time. ``busy`` spins on the
     clock without ever sleeping: late ticks then mean the whole (virtual) CPU was taken away.
     """
-    import threading
     result: dict[str, float] = {}
 
     def loop() -> None:
         if priority:
-            from dz_plant.rt import set_realtime_priority
             set_realtime_priority(priority)
         period, start = 500_000, time.monotonic_ns()
         late = []
@@ -146,9 +151,6 @@ def bench_lockstep(duration_s: float = 10.0, repeats: int = 3) -> dict[str, Any]
 
 
 def _offline_write_rate(n: int = 60000) -> float:
-    from rosbags.typesys import Stores, get_typestore
-
-    from dz_control.bag import BagWriter
     store = get_typestore(Stores.ROS2_JAZZY)
     JS = store.types['sensor_msgs/msg/JointState']
     Header = store.types['std_msgs/msg/Header']
@@ -210,7 +212,7 @@ def _print_table(results: dict[str, Any]) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``dz-bench``."""
+    """Entry point of ``dz-bench``; returns the exit code (:mod:`dz_plant.errors`)."""
     p = argparse.ArgumentParser(prog='dz-bench', description=__doc__.split('\n\n')[0])
     p.add_argument('--json', metavar='PATH', help='write all figures as JSON (atomically)')
     p.add_argument('--repeats', type=int, default=3, help='runs per figure (median reported)')
@@ -228,30 +230,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     results: dict[str, Any] = {'machine': {'cpus': os.cpu_count(),
                                            'loadavg_start': os.getloadavg()}}
     t0 = time.monotonic()
-    for name in sections:
-        t = time.monotonic()
-        print(f'[dz-bench] {name} ...', file=sys.stderr, flush=True)
-        if name == 'realtime':
-            results['realtime'] = bench_realtime(args.realtime_s, args.repeats)
-            results['memory'] = {'rss_growth_mb': results['realtime'].pop('rss_growth_mb'),
-                                 'over_s': args.realtime_s,
-                                 'note': 'growth between 20% and the end of each realtime run; '
-                                         'the 10-minute figure is `make soak`'}
-        elif name == 'lockstep':
-            results['lockstep'] = bench_lockstep(args.lockstep_s, args.repeats)
-        elif name == 'offline':
-            from dz_control.tools.bench.offline import bench_batch, bench_single_run
-            single = bench_single_run(repeats=args.repeats)
-            batch = bench_batch(repeats=args.repeats)
-            results['offline'] = {
-                'single_run_realtime_factor': single.pop('single_run_realtime_factor'),
-                'batch_run_seconds_per_s': batch.pop('batch_run_seconds_per_s'),
-                'batch_by_n': batch.pop('batch_by_n'),
-                'single_run': single, 'batch': batch,  # targets, met, wall times
-            }
-        elif name == 'recording':
-            results['recording'] = bench_recording(repeats=args.repeats)
-        print(f'[dz-bench] {name}: {time.monotonic() - t:.1f} s', file=sys.stderr, flush=True)
+    try:
+        for name in sections:
+            t = time.monotonic()
+            print(f'[dz-bench] {name} ...', file=sys.stderr, flush=True)
+            if name == 'realtime':
+                results['realtime'] = bench_realtime(args.realtime_s, args.repeats)
+                results['memory'] = {'rss_growth_mb': results['realtime'].pop('rss_growth_mb'),
+                                     'over_s': args.realtime_s,
+                                     'note': 'growth between 20% and the end of each realtime run; '
+                                             'the 10-minute figure is `make soak`'}
+            elif name == 'lockstep':
+                results['lockstep'] = bench_lockstep(args.lockstep_s, args.repeats)
+            elif name == 'offline':
+                single = bench_single_run(repeats=args.repeats)
+                batch = bench_batch(repeats=args.repeats)
+                results['offline'] = {
+                    'single_run_realtime_factor': single.pop('single_run_realtime_factor'),
+                    'batch_run_seconds_per_s': batch.pop('batch_run_seconds_per_s'),
+                    'batch_by_n': batch.pop('batch_by_n'),
+                    'single_run': single, 'batch': batch,  # targets, met, wall times
+                }
+            elif name == 'recording':
+                results['recording'] = bench_recording(repeats=args.repeats)
+            print(f'[dz-bench] {name}: {time.monotonic() - t:.1f} s', file=sys.stderr, flush=True)
+    except (DzServoError, OSError) as err:
+        return report_error('dz-bench', err)
     results['machine']['loadavg_end'] = os.getloadavg()
     results['machine']['total_s'] = time.monotonic() - t0
     _print_table(results)

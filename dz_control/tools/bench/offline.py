@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from dz_control.batch import simulate_batch
+from dz_control.fileio import write_json_atomic
 from dz_control.sweep import PRESETS, Distribution, nominal_value
 from dz_control.scenario import load_scenario, simulate
 
@@ -101,7 +102,7 @@ def bench_batch(ns: Sequence[int] = (1, 100, 1000), repeats: int = 3, duration_s
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the offline figures (and write them as JSON with ``--json PATH``)."""
-    p = argparse.ArgumentParser(prog='python -m dz_control.tools.bench_offline',
+    p = argparse.ArgumentParser(prog='python -m dz_control.tools.bench.offline',
                                 description='Offline speed of the pure core (issue 7).')
     p.add_argument('--repeats', type=int, default=3)
     p.add_argument('--duration', type=float, default=10.0, help='sim time per run (s)')
@@ -119,7 +120,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'batch target {BATCH_TARGET:g} run-s/s at N = {batch["batch_n"]}: '
           f'{"met" if batch["met"] else "missed"}')
     if args.json:
-        from dz_control.fileio import write_json_atomic
         write_json_atomic(args.json, {'offline': {
             'single_run_realtime_factor': f, 'batch_run_seconds_per_s':
                 batch['batch_run_seconds_per_s'], 'batch_by_n': batch['batch_by_n']}})

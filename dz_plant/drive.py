@@ -1,0 +1,181 @@
+"""The drive's command handling and timing, without ROS: which command is applied, when torque
+goes off, and how late the loop runs.
+
+* :class:`CommandGate`: validates a command (joint name, one finite voltage), maps its stamp to
+  the sample it answers, and decides whether it is applied: in lockstep only the answer to the
+  current state; in realtime the newest answer to a published state (older, repeated and
+  not-yet-published answers are counted stale). Counts rejected and stale commands.
+* :class:`Watchdog`: torque off after ``timeout_s`` without a valid command, on again when one
+  arrives.
+* :class:`Histogram`, :class:`TimingStats`: fixed-memory percentiles of tick lateness and
+  command latency over a whole run.
+
+All times are integer nanoseconds of a monotonic clock.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from dz_plant.errors import CommandError
+
+__all__ = ['CommandGate', 'Histogram', 'TimingStats', 'Watchdog']
+
+
+class CommandGate:
+    """Validation and the apply-or-drop rule of drive commands (see the module docstring).
+
+    Args:
+        actuated_name: The only joint name a command may carry.
+        period_ns: Sample period (ns); a command's stamp must be a whole number of periods.
+
+    Attributes:
+        rejected: Malformed commands (wrong name or length, non-finite voltage).
+        stale: Valid commands not applied: off the sample grid, for another step, repeated or
+            older than the newest applied one.
+        newest_step: The step of the newest command accepted in realtime (-1: none yet).
+    """
+
+    def __init__(self, actuated_name: str, period_ns: int) -> None:
+        self.actuated_name = actuated_name
+        self.period_ns = int(period_ns)
+        self.rejected = 0
+        self.stale = 0
+        self.newest_step = -1
+
+    def validate(self, names: Sequence[str], efforts: Sequence[float]) -> float:
+        """The command's voltage (V).
+
+        Raises:
+            CommandError: when the names are not ``[actuated_name]``, there is not exactly one
+            effort, or it is not finite (counted in :attr:`rejected`).
+        """
+        try:
+            if list(names) != [self.actuated_name]:
+                raise CommandError(
+                    f'command names {list(names)} must be [{self.actuated_name!r}]')
+            if len(efforts) != 1:
+                raise CommandError(f'command must carry 1 voltage in effort, got {len(efforts)}')
+            v = float(efforts[0])
+            if not math.isfinite(v):
+                raise CommandError(f'command voltage must be finite, got {v}')
+        except CommandError:
+            self.rejected += 1
+            raise
+        return v
+
+    def step_of(self, stamp_ns: int) -> int | None:
+        """The sample index a stamp answers, or ``None`` (counted stale) when it is off the grid."""
+        step, rem = divmod(int(stamp_ns), self.period_ns)
+        if rem != 0:
+            self.stale += 1
+            return None
+        return step
+
+    def lockstep_accepts(self, step: int, current_step: int) -> bool:
+        """Lockstep: only the answer to the current state is applied."""
+        if step != current_step:
+            self.stale += 1
+            return False
+        return True
+
+    def realtime_accepts(self, step: int, current_step: int) -> bool:
+        """Realtime: newest wins among answers to published states (``step <= current_step``).
+
+        An answer to a state not published yet answers nothing, and holding it would make every
+        later valid answer look old, so it is dropped like an older or repeated one.
+        """
+        if step <= self.newest_step or step > current_step:
+            self.stale += 1
+            return False
+        self.newest_step = step
+        return True
+
+    def reset(self) -> None:
+        """Forget the newest step (the plant was reset to sample 0); counters are kept."""
+        self.newest_step = -1
+
+
+class Watchdog:
+    """Torque off after ``timeout_s`` without a valid command (realtime).
+
+    Args:
+        timeout_s: Allowed silence (s).
+
+    Attributes:
+        torque_off: The current verdict (True before the first valid command).
+    """
+
+    def __init__(self, timeout_s: float) -> None:
+        self.timeout_s = float(timeout_s)
+        self.last_valid_ns: int | None = None
+        self.torque_off = False
+
+    def feed(self, now_ns: int) -> None:
+        """A valid command was accepted at ``now_ns``."""
+        self.last_valid_ns = now_ns
+
+    def check(self, now_ns: int) -> bool:
+        """Update :attr:`torque_off` for ``now_ns``; True when it changed."""
+        silent = (self.last_valid_ns is None
+                  or now_ns - self.last_valid_ns > self.timeout_s * 1e9)
+        changed = silent != self.torque_off
+        self.torque_off = silent
+        return changed
+
+
+class Histogram:
+    """Fixed-memory distribution of durations: 1 us bins up to 100 ms, plus the exact maximum.
+
+    Percentiles over a whole run (a 10-minute soak has 1.2 million ticks) at a constant 800 kB,
+    so the node's memory stays flat however long it runs.
+    """
+
+    BINS = 100_000
+
+    def __init__(self) -> None:
+        self.counts = np.zeros(self.BINS, dtype=np.int64)
+        self.n = 0
+        self.max_ns = 0
+
+    def add(self, ns: int) -> None:
+        """Count one duration (ns); negative durations count as 0."""
+        self.counts[min(max(ns, 0) // 1000, self.BINS - 1)] += 1
+        self.n += 1
+        if ns > self.max_ns:
+            self.max_ns = ns
+
+    def summary_us(self) -> tuple[float, float, float]:
+        """``(p50, p99, max)`` in microseconds (bin centres, 1 us resolution); NaN when empty."""
+        if not self.n:
+            return (math.nan, math.nan, math.nan)
+        cdf = np.cumsum(self.counts)
+        p50, p99 = (float(np.searchsorted(cdf, q * self.n)) + 0.5 for q in (0.5, 0.99))
+        return (p50, p99, self.max_ns / 1e3)
+
+
+class TimingStats:
+    """Timing statistics of a run: tick lateness (jitter), command latency, achieved rate."""
+
+    def __init__(self) -> None:
+        self.jitter = Histogram()
+        self.latency = Histogram()
+        self.first_tick_ns: int | None = None
+        self.last_tick_ns = 0
+        self.ticks = 0
+
+    def tick(self, now_ns: int, lateness_ns: int) -> None:
+        """Count a tick that started at ``now_ns``, ``lateness_ns`` after its deadline."""
+        if self.first_tick_ns is None:
+            self.first_tick_ns = now_ns
+        self.last_tick_ns = now_ns
+        self.ticks += 1
+        self.jitter.add(lateness_ns)
+
+    def rate_hz(self) -> float:
+        """Achieved tick rate (Hz) between the first and the last tick; NaN before two."""
+        if self.first_tick_ns is None or self.ticks < 2:
+            return math.nan
+        return (self.ticks - 1) * 1e9 / (self.last_tick_ns - self.first_tick_ns)
