@@ -17,7 +17,10 @@ Commissioning procedure of paper 002 section 4.2 (SPEC section 2), as a ROS 2 no
    data cannot support a fit).
 
 ``dz-identify --from-bag BAG`` skips 1-3 and fits a recorded sweep (``joint_states`` and
-``drive/command``), with the same parameters (``--ros-args --params-file ...`` works for both).
+``drive/command``) with :func:`~dz_control.identification.identify_from_bag`, with the same
+parameters (``--ros-args --params-file ... -p name:=value`` works for both), but without
+initialising rclpy or creating a node: :func:`main` reads the node's parameters from the command
+line itself (:func:`offline_parameters`).
 
 The node only computes in callbacks (no blocking calls), so it composes with the plant in one
 executor; timeouts run on the steady clock, so they hold whatever ``use_sim_time`` says.
@@ -33,6 +36,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+import yaml
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -43,16 +47,22 @@ from std_srvs.srv import SetBool
 
 from dz_control.errors import IdentificationError
 from dz_control.identification import (DeadZoneFit, SweepRecord, identify, identify_config,
-                                       identify_defaults, read_sweep_bag, write_parameter_file)
-from dz_plant.errors import ParameterError
-from dz_plant.ros.qos import STATE_QOS
+                                       identify_defaults, identify_from_bag,
+                                       write_parameter_file)
+from dz_control.scenario import load_scenario
+from dz_plant.errors import EXIT_FAILED, EXIT_OK, DzServoError, ParameterError, report_error
 from dz_plant.ros.params import SchemaNode
-from dz_plant.ros.qos import stamp_to_ns
+from dz_plant.ros.qos import STATE_QOS, stamp_to_ns
 
-__all__ = ['IdentifyNode', 'main']
+__all__ = ['IdentifyNode', 'main', 'offline_parameters']
 
-#: Exit codes of :func:`main`.
-EXIT_OK, EXIT_FAILED, EXIT_BAD_PARAMETER = 0, 1, 2
+#: Default node name (the section of the scenario files).
+_NODE_NAME = 'identify'
+#: Parameters rclpy gives every node besides its schema; :func:`offline_parameters` drops them.
+_ROS_BUILTIN_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+#: ROS arguments that take a value (the next token); the others are flags.
+_ROS_VALUE_FLAGS = frozenset({'-p', '--param', '--params-file', '-r', '--remap', '-e',
+                              '--enclave', '--log-level', '--log-config-file', '--log-file-name'})
 
 
 class IdentifyNode(SchemaNode):
@@ -61,7 +71,7 @@ class IdentifyNode(SchemaNode):
     Args:
         node_name: Node name (default ``identify``).
         parameter_overrides: Parameters as a mapping or rclpy ``Parameter`` list.
-        offline: Only declare and validate the parameters (for ``--from-bag``): no topics,
+        offline: Only declare and validate the parameters (e.g. to inspect them): no topics,
             no services, no sweep.
         **kwargs: Passed to :class:`rclpy.node.Node` (``context``, ``namespace``...).
 
@@ -76,7 +86,7 @@ class IdentifyNode(SchemaNode):
         ParameterError: when a parameter is invalid; the message names it.
     """
 
-    def __init__(self, node_name: str = 'identify',
+    def __init__(self, node_name: str = _NODE_NAME,
                  parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
                  offline: bool = False, **kwargs: Any) -> None:
         super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
@@ -326,23 +336,112 @@ class IdentifyNode(SchemaNode):
         if not self.finished.done():
             self.finished.set_result(False)
 
-    # -- offline ------------------------------------------------------------------------------
-    def identify_bag(self, bag: str) -> bool:
-        """Fit a recorded sweep (``--from-bag``); write ``output`` as the live node would.
 
-        Returns:
-            Whether the fit succeeded (and the file, if any, was written).
-        """
-        try:
-            record, joint = read_sweep_bag(bag, joint=self.config.joint)
-        except IdentificationError as err:
-            self._fail(str(err), unlock=False)
-            return False
-        self.record = record
-        self.sweep_sim_s = float(np.ptp(record.command_t))
-        self._conclude(record, [f'bag: {bag}, joint {joint!r}, {len(record.command_t)} '
-                                f'commands over {self.sweep_sim_s:.4f} s of sim time'])
-        return self.fit is not None and self.error is None
+# -- the command line --------------------------------------------------------------------------
+def _ros_tokens(argv: Sequence[str]) -> list[str]:
+    """The tokens of every ``--ros-args ... [--]`` block of ``argv``, in order."""
+    tokens: list[str] = []
+    inside = False
+    for tok in argv:
+        if tok == '--ros-args':
+            inside = True
+        elif inside and tok == '--':
+            inside = False
+        elif inside:
+            tokens.append(tok)
+    return tokens
+
+
+def _rule_value(name: str, text: str) -> Any:
+    """The value of a ``-p name:=text`` rule: YAML, and unquoted numbers as rcl reads them."""
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ParameterError(f'-p {name}:={text}: {err}') from None
+    if isinstance(value, str) and text.strip()[:1] not in ('"', "'"):
+        # rcl reads unquoted numbers with strtoll/strtod: 1e-3 is a double (YAML 1.1: a string).
+        for number in (lambda x: int(x, 0), float):
+            try:
+                return number(text.strip())
+            except ValueError:
+                pass
+    return value
+
+
+def _node_matches(pattern: str, fqn: str) -> bool:
+    """Whether a parameter-file node key (``/**``, ``/*``, ``/**/identify``...) matches ``fqn``.
+
+    ``*`` is one name token, ``**`` any number of them (also none), as rcl matches them.
+    """
+    pat = [t for t in pattern.split('/') if t]
+    name = [t for t in fqn.split('/') if t]
+
+    def match(i: int, j: int) -> bool:
+        if i == len(pat):
+            return j == len(name)
+        if pat[i] == '**':
+            return any(match(i + 1, k) for k in range(j, len(name) + 1))
+        return j < len(name) and pat[i] in ('*', name[j]) and match(i + 1, j + 1)
+
+    return match(0, 0)
+
+
+def offline_parameters(argv: Sequence[str], node_name: str = _NODE_NAME) -> dict[str, Any]:
+    """The parameters the node would get from ``argv``'s ROS arguments, without rclpy.init.
+
+    Reads the ``--params-file`` files (with :func:`dz_control.scenario.load_scenario`) and the
+    ``-p [node:]name:=value`` rules of every ``--ros-args`` block, and merges them as rcl and
+    rclpy do: the rules and file sections are collected per node key (``/**`` for a ``-p``
+    without a node), later ones overriding earlier ones under the same key, then the keys that
+    match the node's fully qualified name (``-r __node:=`` / ``__ns:=`` honoured; ``*`` and
+    ``**`` wildcards) are applied in the order they first appeared. Parameters every rclpy
+    node has (``use_sim_time``...) are dropped. Run :func:`rclpy.utilities.remove_ros_args`
+    first: it rejects malformed ROS arguments and unreadable parameter files.
+
+    Args:
+        argv: The full command line.
+        node_name: The node's name before remapping.
+
+    Returns:
+        ``{name: value}``, flat (``sweep.v_max``...), for
+        :func:`~dz_control.identification.identify_config`.
+
+    Raises:
+        ParameterError: a parameter file or a ``-p`` value that cannot be read.
+    """
+    tokens = _ros_tokens(argv)
+    name, namespace = node_name, ''
+    sections: dict[str, dict[str, Any]] = {}
+    i = 0
+    while i < len(tokens):
+        flag = tokens[i]
+        if flag not in _ROS_VALUE_FLAGS:
+            i += 1              # a flag without a value (--enable-rosout-logs...)
+            continue
+        arg = tokens[i + 1] if i + 1 < len(tokens) else ''
+        i += 2
+        if flag in ('-p', '--param') and ':=' in arg:
+            lhs, text = arg.split(':=', 1)
+            node, _, param = lhs.rpartition(':')
+            key = '/' + node.lstrip('/') if node else '/**'
+            sections.setdefault(key, {})[param] = _rule_value(param, text)
+        elif flag == '--params-file':
+            for node, params in load_scenario(arg).items():
+                sections.setdefault('/' + node.lstrip('/'), {}).update(params)
+        elif flag in ('-r', '--remap') and ':=' in arg:
+            lhs, target = arg.split(':=', 1)
+            node, _, source = lhs.rpartition(':')
+            if node in ('', node_name):
+                if source in ('__node', '__name'):
+                    name = target
+                elif source == '__ns':
+                    namespace = target.strip('/')
+    fqn = f'/{namespace}/{name}' if namespace else f'/{name}'
+    values: dict[str, Any] = {}
+    for key, params in sections.items():
+        if _node_matches(key, fqn):
+            values.update(params)
+    return {k: v for k, v in values.items() if k not in _ROS_BUILTIN_PARAMETERS}
 
 
 def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
@@ -356,8 +455,51 @@ def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
                         help='parameter file to write (overrides the output parameter)')
     parser.add_argument('--from-bag', metavar='BAG',
                         help='fit a recorded sweep (joint_states + drive/command) instead of '
-                             'running one')
+                             'running one; no ROS node is started')
     return parser.parse_args(list(argv))
+
+
+def _from_bag(bag: str, argv: Sequence[str], output: str | None) -> int:
+    """``--from-bag``: fit the recorded sweep without rclpy.init or a node."""
+    try:
+        values = offline_parameters(argv)
+        if output:
+            values['output'] = output
+        result = identify_from_bag(bag, values)
+    except (DzServoError, OSError, KeyboardInterrupt) as err:
+        return report_error('identify', err)
+    for line in result.lines:
+        print(line)
+    if result.output is not None:
+        print(f'wrote {result.output} (use: --ros-args --params-file {result.output})')
+    else:
+        print("identify: output is '' : estimates printed only, no parameter file written",
+              file=sys.stderr)
+    return EXIT_OK
+
+
+def _sweep(argv: Sequence[str], output: str | None) -> int:
+    """The live sweep: the node in a single-threaded executor until it has concluded."""
+    context = rclpy.context.Context()
+    rclpy.init(args=list(argv), context=context)
+    overrides = {'output': output} if output else None
+    try:
+        node = IdentifyNode(parameter_overrides=overrides, context=context)
+    except ParameterError as err:
+        rclpy.try_shutdown(context=context)
+        return report_error('identify', err)
+    try:
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        try:
+            executor.spin_until_future_complete(node.finished)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        ok = node.finished.done() and bool(node.finished.result())
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return EXIT_OK if ok else EXIT_FAILED
 
 
 def main(args: list[str] | None = None) -> int:
@@ -369,38 +511,20 @@ def main(args: list[str] | None = None) -> int:
 
     Returns:
         0 on success, 1 when the identification failed (nothing written), 2 on invalid
-        parameters or arguments.
+        parameters or arguments (see :mod:`dz_plant.errors`).
     """
     argv = list(sys.argv if args is None else args)
     try:
-        options = _parse_args(remove_ros_args(argv)[1:])
+        plain = remove_ros_args(argv)
+    except RuntimeError as err:    # rcl: malformed or unknown ROS argument, bad params file
+        return report_error('identify', ParameterError(f'ROS arguments: {err}'))
+    try:
+        options = _parse_args(plain[1:])
     except SystemExit as err:      # argparse: --help (0) or bad arguments (2)
         return int(err.code or 0)
-    context = rclpy.context.Context()
-    rclpy.init(args=argv, context=context)
-    overrides = {'output': options.output} if options.output else None
-    try:
-        node = IdentifyNode(parameter_overrides=overrides, offline=bool(options.from_bag),
-                            context=context)
-    except ParameterError as err:
-        print(f'identify: invalid parameter: {err}', file=sys.stderr)
-        rclpy.try_shutdown(context=context)
-        return EXIT_BAD_PARAMETER
-    try:
-        if options.from_bag:
-            ok = node.identify_bag(options.from_bag)
-        else:
-            executor = SingleThreadedExecutor(context=context)
-            executor.add_node(node)
-            try:
-                executor.spin_until_future_complete(node.finished)
-            except (KeyboardInterrupt, ExternalShutdownException):
-                pass
-            ok = node.finished.done() and bool(node.finished.result())
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return EXIT_OK if ok else EXIT_FAILED
+    if options.from_bag:
+        return _from_bag(options.from_bag, argv, options.output)
+    return _sweep(argv, options.output)
 
 
 if __name__ == '__main__':

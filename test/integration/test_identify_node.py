@@ -12,11 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rclpy
 import yaml
+from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 
 from dz_control.identification import PARAMETER_NAMES
-from dz_control.ros.identify_node import IdentifyNode, main
+from dz_control.ros.identify_node import IdentifyNode, main, offline_parameters
 from dz_control.ros.record_node import Recorder
 from dz_control.scenario import load_scenario
 from dz_plant.errors import ParameterError
@@ -132,8 +135,11 @@ def test_default_pmsm_sweep(context, nodes, tmp_path, capsys):
             print(f'[identify]   {line}')
 
 
-def test_from_bag_matches_live_fit(context, tmp_path):
-    """Record a live sweep with the project's recorder, fit it offline with dz-identify."""
+def test_from_bag_matches_live_fit(context, tmp_path, monkeypatch, capsys):
+    """Record a live sweep with the project's recorder, fit it offline with dz-identify.
+
+    The offline fit neither initialises rclpy nor creates a node.
+    """
     recorder = Recorder(parameter_overrides={
         'topics': ['joint_states', 'drive/command'], 'output_dir': str(tmp_path),
         'bag_name': 'sweep', 'periodic_topics': ['joint_states']}, context=context)
@@ -150,8 +156,17 @@ def test_from_bag_matches_live_fit(context, tmp_path):
         n.destroy_node()
     out = tmp_path / 'from_bag.yaml'
     ros = ['--ros-args'] + [a for k, v in SHORT.items() for a in ('-p', f'{k}:={v}')]
+
+    def no_ros(*args, **kwargs):
+        raise AssertionError('dz-identify --from-bag must not start ROS')
+
+    monkeypatch.setattr(rclpy, 'init', no_ros)
+    monkeypatch.setattr(IdentifyNode, '__init__', no_ros)
+    capsys.readouterr()
     assert main(['dz-identify', '--from-bag', str(tmp_path / 'sweep'), '--output', str(out),
                  *ros]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith('bag: ') and f'wrote {out}' in printed
     offline = load_scenario(out)['controller']
     for name, live in zip(PARAMETER_NAMES, node.fit.values):
         # Same samples but the final state, which the bag holds and the live node never saw.
@@ -209,9 +224,52 @@ def test_parameters_have_descriptors(context):
         node.destroy_node()
 
 
+def test_offline_parameters_match_rclpy(tmp_path):
+    """--from-bag reads the ROS arguments itself: same values as rclpy gives the node."""
+    first = tmp_path / 'first.yaml'
+    first.write_text(yaml.safe_dump({
+        '/**': {'ros__parameters': {'sweep': {'v_max': 0.4, 'hold_s': 0.03}, 'joint': 'all',
+                                     'use_sim_time': True}},
+        'identify': {'ros__parameters': {'sweep': {'v_max': 0.5}, 'output': 'a.yaml'}},
+        '/*': {'ros__parameters': {'confidence': 0.9}},
+        '/**/identify': {'ros__parameters': {'sweep.repeats': 3}},
+        '/rig/*': {'ros__parameters': {'controller_node': 'rig_controller'}},
+        'plant': {'ros__parameters': {'model': 'pmsm'}}}))
+    second = tmp_path / 'second.yaml'
+    second.write_text(yaml.safe_dump({'identify': {'ros__parameters': {'sweep.v_max': 0.6}},
+                                      '/**': {'ros__parameters': {'joint': 'motor'}}}))
+    config = Path(__file__).resolve().parents[2] / 'config' / 'pmsm.yaml'
+    cases = [
+        ['--params-file', str(config), '-p', 'sweep.settle_s:=1e-3', '-p', 'output:=x.yaml'],
+        ['-p', 'sweep.v_min:=-1', '--params-file', str(first), '-p', 'identify:joint:=j',
+         '--params-file', str(second), '-p', 'sweep.hold_s:=0.5'],
+        ['-r', '__ns:=/rig', '--params-file', str(first), '--', '--from-bag', 'b', '--ros-args',
+         '-p', 'sweep.zero_s:=0'],
+        ['-r', '__node:=other', '--log-level', 'warn', '--params-file', str(first), '-p',
+         'other:output:=o.yaml', '-p', 'identify:output:=i.yaml'],
+    ]
+    for case in cases:
+        argv = ['dz-identify', '--ros-args', *case]
+        ctx = Context()
+        rclpy.init(args=argv, context=ctx)
+        try:
+            node = Node('identify', context=ctx)
+            expected = {k: p.value for k, p in node._parameter_overrides.items()
+                        if k != 'use_sim_time'}
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=ctx)
+        assert offline_parameters(argv) == expected, case
+
+
 def test_main_exit_codes(tmp_path):
     assert main(['dz-identify', '--ros-args', '-p', 'sweep.repeats:=0']) == 2
     assert main(['dz-identify', '--bogus']) == 2
+    # Malformed ROS arguments are an invalid argument, on both paths.
+    assert main(['dz-identify', '--from-bag', str(tmp_path / 'none'), '--ros-args', '-p',
+                 'sweep.repeats']) == 2
+    assert main(['dz-identify', '--from-bag', str(tmp_path / 'none'), '--ros-args', '-p',
+                 'sweep.repeats:=0']) == 2
     out = tmp_path / 'x.yaml'
     assert main(['dz-identify', '--from-bag', str(tmp_path / 'none'), '-o', str(out)]) == 1
     assert not out.exists()

@@ -6,8 +6,11 @@ in at least 90 of 100 seeded trials; every error case raises IdentificationError
 """
 from __future__ import annotations
 
+import json
 import math
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +22,8 @@ from hypothesis import strategies as st
 from dz_control.config import build_control_law
 from dz_control.errors import IdentificationError
 from dz_control.identification import (PARAMETER_NAMES, SweepRecord, design_sweep, fit_deadzone,
-                                       identify, read_sweep_bag, reduce_sweep, run_sweep_offline,
+                                       identify, identify_config, identify_from_bag,
+                                       read_sweep_bag, reduce_sweep, run_sweep_offline,
                                        write_parameter_file)
 from dz_control.scenario import load_scenario
 from dz_plant.config import build_plant
@@ -435,6 +439,67 @@ def test_bag_errors(tmp_path: Path):
         read_sweep_bag(tmp_path / 'b', state_topic='effort_topic')
     with pytest.raises(IdentificationError, match="joint 'wrist'"):
         read_sweep_bag(tmp_path / 'b', joint='wrist')
+
+
+def test_identify_from_bag(tmp_path: Path):
+    """The offline dz-identify --from-bag path: parameters, bag, fit, file; no node."""
+    s = paper_schedule(repeats=1, hold_s=0.01, settle_s=0.005)
+    rec = synthetic_record(PAPER, s, NOISE, np.random.default_rng(11))
+    bag = tmp_path / 'sweep'
+    _write_bag(bag, rec)
+    out = tmp_path / 'dz.yaml'
+    result = identify_from_bag(bag, {'sweep.settle_s': 0.005, 'output': str(out)})
+    assert result.output == out and result.joint == 'motor'
+    np.testing.assert_allclose(result.fit.values, identify(rec, 0.005).values, rtol=1e-12)
+    assert load_scenario(out)['controller'] == {
+        f'deadzone.{n}': v for n, v in zip(PARAMETER_NAMES, result.fit.values)}
+    assert result.lines[0] == (f'bag: {bag}, joint \'motor\', {len(rec.command_t)} commands over '
+                               f'{result.sweep_sim_s:.4f} s of sim time')
+    assert result.lines[1:] == result.fit.summary_lines()
+    assert f'# {result.lines[0]}' in out.read_text()
+    # A validated IdentifyConfig works as well as the values; output '' writes nothing.
+    again = identify_from_bag(bag, identify_config({'sweep.settle_s': 0.005}))
+    assert again.output is None and again.fit.values == result.fit.values
+    # Parameters are checked before the bag is read, the bag before the fit; a failed fit
+    # writes nothing.
+    with pytest.raises(ParameterError, match=r'sweep\.repeats'):
+        identify_from_bag(tmp_path / 'none', {'sweep.repeats': 0})
+    with pytest.raises(IdentificationError, match='could not open bag'):
+        identify_from_bag(tmp_path / 'none', {})
+    failed = tmp_path / 'failed.yaml'
+    with pytest.raises(IdentificationError, match='too few points'):
+        identify_from_bag(bag, {'sweep.settle_s': 0.005, 'min_branch_points': 100,
+                                'output': str(failed)})
+    assert not failed.exists()
+    with pytest.raises(ParameterError, match='does not exist'):
+        identify_from_bag(bag, {'sweep.settle_s': 0.005,
+                                'output': str(tmp_path / 'missing' / 'x.yaml')})
+
+
+def test_identify_from_bag_with_rclpy_blocked(tmp_path: Path):
+    """--from-bag's core imports and runs in a process where rclpy cannot be imported."""
+    s = paper_schedule(repeats=1, hold_s=0.01, settle_s=0.005)
+    rec = synthetic_record(PAPER, s, NOISE, np.random.default_rng(12))
+    _write_bag(tmp_path / 'sweep', rec)
+    out = tmp_path / 'dz.yaml'
+    code = '\n'.join([
+        'import json, sys',
+        'class Block:',
+        '    def find_spec(self, name, path=None, target=None):',
+        "        if name == 'rclpy' or name.startswith('rclpy.'):",
+        "            raise ImportError('rclpy blocked')",
+        'sys.meta_path.insert(0, Block())',
+        'from dz_control.identification import identify_from_bag',
+        "r = identify_from_bag(sys.argv[1], {'sweep.settle_s': 0.005, 'output': sys.argv[2]})",
+        "assert not any(m == 'rclpy' or m.startswith('rclpy.') for m in sys.modules)",
+        'print(json.dumps(r.fit.values))'])
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run([sys.executable, '-c', code, str(tmp_path / 'sweep'), str(out)],
+                          cwd=root, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    values = json.loads(done.stdout)
+    np.testing.assert_allclose(values, identify(rec, 0.005).values, rtol=1e-12)
+    assert load_scenario(out)['controller']['deadzone.b_p'] == values[1]
 
 
 # --------------------------------------------------------------------------------------------
