@@ -53,6 +53,7 @@ from dz_control.scenario import load_scenario
 from dz_plant.errors import EXIT_FAILED, EXIT_OK, DzServoError, ParameterError, report_error
 from dz_plant.ros.params import SchemaNode
 from dz_plant.ros.qos import STATE_QOS, stamp_to_ns
+from dz_plant.ros.take import take_all
 
 __all__ = ['IdentifyNode', 'main', 'offline_parameters']
 
@@ -215,17 +216,7 @@ class IdentifyNode(SchemaNode):
             self._answer(batch[-1])
 
     def _drain(self) -> list[JointState]:
-        taken: list[JointState] = []
-        handle = self._sub.handle
-        while True:
-            try:
-                with handle:
-                    item = handle.take_message(JointState, False)
-            except Exception:  # noqa: BLE001 - subscription destroyed at shutdown
-                return taken
-            if item is None:
-                return taken
-            taken.append(item[0])
+        return [msg for msg, _ in take_all(self._sub)]
 
     def _observe(self, msg: JointState) -> bool:
         """Record the torque of a state; ``False`` (and the node failed) on a fatal state."""
