@@ -6,6 +6,9 @@
 * :func:`chattering_index`: sign changes per second of the increments ``v[k+1] - v[k]``; a
   smooth command changes direction a few times per reference period, a chattering one at up to
   half the sample rate. Zero increments (a DAC code held) do not count as a change.
+* :func:`jumps_per_s`, :func:`hf_rms`, :func:`sign_changes_per_s`: how often a command jumps by
+  more than :data:`JUMP_V`, the RMS left after a :data:`HF_WINDOW_S` moving average, and how
+  often a demand crosses zero (the supplementary chattering figures of ``dz-run reproduce``).
 
 :class:`RunningSummary` computes the :func:`summarize` figures of ``N`` runs at once, one sample
 of every run per :meth:`~RunningSummary.update`, without keeping the traces (the batch engine,
@@ -17,8 +20,16 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ['RunningSummary', 'chattering_index', 'max_abs', 'rmse', 'summarize',
-           'total_variation']
+__all__ = ['HF_WINDOW_S', 'JUMP_V', 'RunningSummary', 'chattering_index', 'hf_rms', 'jumps_per_s',
+           'max_abs', 'rmse', 'sign_changes_per_s', 'summarize', 'total_variation']
+
+#: Command jumps: |dV| above this (V) per sample. A third of the non-smooth inverse's jump
+#: across the band, b_p - b_n = 0.145 V on the PMSM, and ~60x the few-mV steps that encoder
+#: quantization causes through k_z = 1000 (which dominate the chattering index).
+JUMP_V = 0.05
+#: Window of the moving average whose residual is the high-frequency RMS (s): 10 ms passes the
+#: reference (<= 0.6 Hz) and the closed-loop transients and keeps sample-to-sample jitter.
+HF_WINDOW_S = 0.01
 
 
 def rmse(e: ArrayLike) -> float:
@@ -48,6 +59,58 @@ def chattering_index(v: ArrayLike, dt: float) -> float:
     s = s[s != 0.0]
     changes = np.count_nonzero(s[1:] != s[:-1]) if s.size > 1 else 0
     return float(changes / (dt * (v.size - 1)))
+
+
+def jumps_per_s(v: ArrayLike, dt: float, threshold: float = JUMP_V) -> float:
+    """Samples with ``|v[k+1] - v[k]| > threshold`` per second.
+
+    Args:
+        v: Samples, shape ``(n,)`` (V for a voltage command).
+        dt: Sample period (s).
+        threshold: Smallest jump counted, in the unit of ``v`` (V by default).
+
+    Returns:
+        Jumps per second (1/s); 0 for fewer than two samples.
+    """
+    v = np.asarray(v, dtype=float)
+    return float(np.count_nonzero(np.abs(np.diff(v)) > threshold) / (dt * (v.size - 1))) \
+        if v.size > 1 else 0.0
+
+
+def hf_rms(x: ArrayLike, dt: float, window_s: float = HF_WINDOW_S) -> float:
+    """RMS of ``x`` minus its centred moving average over ``window_s`` (edges dropped).
+
+    Args:
+        x: Samples, shape ``(n,)`` (any unit; V for a command, rad for an error).
+        dt: Sample period (s).
+        window_s: Length of the moving average (s); at least two samples.
+
+    Returns:
+        The high-frequency RMS, in the unit of ``x``; NaN when ``x`` has no more than two
+        windows of samples.
+    """
+    x = np.asarray(x, dtype=float)
+    w = max(2, int(round(window_s / dt)))
+    if x.size <= 2 * w:
+        return float('nan')
+    smooth = np.convolve(x, np.ones(w) / w, mode='same')
+    return float(np.sqrt(np.mean((x - smooth)[w:-w] ** 2)))
+
+
+def sign_changes_per_s(u: ArrayLike, dt: float) -> float:
+    """Sign changes of ``u`` per second, exact zeros skipped.
+
+    Args:
+        u: Samples, shape ``(n,)`` (N m or N for an effort demand).
+        dt: Sample period (s).
+
+    Returns:
+        Sign changes per second over the ``n - 1`` sample periods (1/s); 0 when fewer than two
+        samples are non-zero.
+    """
+    s = np.sign(np.asarray(u, dtype=float))
+    s = s[s != 0.0]
+    return float(np.count_nonzero(s[1:] != s[:-1]) / (dt * (len(u) - 1))) if s.size > 1 else 0.0
 
 
 def summarize(error: ArrayLike, effort: ArrayLike, voltage: ArrayLike,

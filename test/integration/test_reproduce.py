@@ -23,7 +23,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from dz_control.tools.reproduce import CASES, DELTAS, Case, reproduce, run_case
+from dz_control.tools.reproduce.cases import CASES, Case
+from dz_control.tools.reproduce.cli import reproduce
+from dz_control.tools.reproduce.lockstep import run_case
+from dz_control.tools.reproduce.robustness import DELTAS
 from dz_control.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
