@@ -10,17 +10,15 @@
   more than :data:`JUMP_V`, the RMS left after a :data:`HF_WINDOW_S` moving average, and how
   often a demand crosses zero (the supplementary chattering figures of ``dz-run reproduce``).
 
-:class:`RunningSummary` computes the :func:`summarize` figures of ``N`` runs at once, one sample
-of every run per :meth:`~RunningSummary.update`, without keeping the traces (the batch engine,
-:mod:`dz_control.batch`). It implements the same definitions; only the summation order of the
-mean differs (a running sum instead of NumPy's pairwise sum), a relative difference of ~1e-15.
+Every figure of the package is computed here: the run summaries of ``dz-run``, the batch engine
+and sweeps (:func:`summarize`), the bag analysis and the reproduction report.
 """
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-__all__ = ['HF_WINDOW_S', 'JUMP_V', 'RunningSummary', 'chattering_index', 'hf_rms', 'jumps_per_s',
+__all__ = ['HF_WINDOW_S', 'JUMP_V', 'chattering_index', 'hf_rms', 'jumps_per_s',
            'max_abs', 'rmse', 'sign_changes_per_s', 'summarize', 'total_variation']
 
 #: Command jumps: |dV| above this (V) per sample. A third of the non-smooth inverse's jump
@@ -132,55 +130,3 @@ def summarize(error: ArrayLike, effort: ArrayLike, voltage: ArrayLike,
         'tv_command': total_variation(voltage),
         'chattering': chattering_index(voltage, dt),
     }
-
-
-class RunningSummary:
-    """The :func:`summarize` figures of ``n`` runs, accumulated one sample at a time.
-
-    Args:
-        n: Number of runs (the leading axis of every update).
-        dt: Sample period (s), for the chattering index.
-    """
-
-    def __init__(self, n: int, dt: float) -> None:
-        self.n = int(n)
-        self.dt = float(dt)
-        self.count = 0
-        self._sq_error = np.zeros(n)
-        self._max_error = np.zeros(n)
-        self._sq_effort = np.zeros(n)
-        self._tv = np.zeros(n)
-        self._changes = np.zeros(n)
-        self._last_error = np.full(n, np.nan)
-        self._prev_v = np.zeros(n)
-        self._last_sign = np.zeros(n)  # sign of the last non-zero increment, 0 = none yet
-
-    def update(self, error: NDArray[np.float64], effort: NDArray[np.float64],
-               voltage: NDArray[np.float64]) -> None:
-        """Add sample ``k`` of every run: tracking error, effort before the inverse, command."""
-        self._sq_error += error * error
-        np.maximum(self._max_error, np.abs(error), out=self._max_error)
-        self._sq_effort += effort * effort
-        if self.count:
-            inc = voltage - self._prev_v
-            self._tv += np.abs(inc)
-            s = np.sign(inc)
-            self._changes += (s != 0.0) & (self._last_sign != 0.0) & (s != self._last_sign)
-            self._last_sign = np.where(s != 0.0, s, self._last_sign)
-        self._prev_v = np.array(voltage, dtype=float)
-        self._last_error = np.array(error, dtype=float)
-        self.count += 1
-
-    def result(self) -> dict[str, NDArray[np.float64]]:
-        """Per-run ``tracking_rmse``, ``max_error``, ``final_error``, ``control_rmse``,
-        ``tv_command``, ``chattering``, each of shape ``(n,)`` (as :func:`summarize`)."""
-        k = self.count
-        nan = np.full(self.n, np.nan)
-        return {
-            'tracking_rmse': np.sqrt(self._sq_error / k) if k else nan,
-            'max_error': self._max_error.copy() if k else nan,
-            'final_error': np.abs(self._last_error),
-            'control_rmse': np.sqrt(self._sq_effort / k) if k else nan,
-            'tv_command': self._tv.copy(),
-            'chattering': self._changes / (self.dt * (k - 1)) if k >= 3 else np.zeros(self.n),
-        }

@@ -5,29 +5,22 @@ A scenario file is a ROS 2 parameter file with one section per node (``plant:``,
 to the nodes with ``--ros-args --params-file`` and read here for offline runs, so an offline run
 and a ROS run of a scenario use identical parameters.
 
-:func:`simulate` runs the sampled closed loop without ROS, with the very same objects the nodes
-use (:class:`~dz_plant.simulator.PlantSimulator`, :class:`~dz_control.config.ControlLaw`) and
-the same ordering: measure state ``k``, compute the command, hold it over ``[t_k, t_{k+1})``.
+The offline closed loop of a scenario is :func:`dz_control.simulate.simulate`.
 """
 from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
-from numpy.typing import NDArray
 
-from dz_control.config import build_control_law
 from dz_control.controllers import controller_class
-from dz_plant.config import build_plant
 from dz_plant.errors import ParameterError
 
-__all__ = ['SCENARIOS', 'Trace', 'apply_overrides', 'config_dir', 'load_scenario', 'scenario_path',
-           'select_controller', 'simulate']
+__all__ = ['SCENARIOS', 'apply_overrides', 'config_dir', 'load_scenario', 'scenario_path',
+           'select_controller']
 
 #: Scenario names shipped in ``config/``.
 SCENARIOS = ('pmsm', 'cart_pendulum', 'furuta', 'delay_example_1', 'delay_example_2')
@@ -148,71 +141,3 @@ def apply_overrides(sections: dict[str, dict[str, Any]], *, controller: str | No
         except yaml.YAMLError as err:
             raise ParameterError(f'--set {key}: cannot parse {raw!r}: {err}') from None
         sections.setdefault(node, {})[name] = value
-
-
-@dataclass
-class Trace:
-    """Time series of an offline closed-loop run, one row per sample ``k``.
-
-    Attributes:
-        t: Sample times (s), shape ``(N,)``.
-        position: Measured joint positions, ``(N, n_joints)``.
-        velocity: Measured joint velocities, ``(N, n_joints)``.
-        true_state: True plant state, ``(N, n_states)``.
-        reference: ``x_d(t_k)``, ``(N,)``.
-        error: Tracking error of the regulated joint, ``(N,)``.
-        effort: Desired effort before the inverse, ``u`` (N m), ``(N,)``.
-        voltage: Command after the inverse (V), ``(N,)``.
-        applied_voltage: DAC output (V), ``(N,)``.
-        torque: Actuator output ``DZ(V)`` reported by the torque sensor, ``(N,)``.
-        signals: Controller internals, one array per name.
-    """
-
-    t: NDArray[np.float64]
-    position: NDArray[np.float64]
-    velocity: NDArray[np.float64]
-    true_state: NDArray[np.float64]
-    reference: NDArray[np.float64]
-    error: NDArray[np.float64]
-    effort: NDArray[np.float64]
-    voltage: NDArray[np.float64]
-    applied_voltage: NDArray[np.float64]
-    torque: NDArray[np.float64]
-    signals: dict[str, NDArray[np.float64]]
-
-
-def simulate(plant_params: Mapping[str, Any], controller_params: Mapping[str, Any],
-             duration_s: float) -> Trace:
-    """Run the sampled closed loop offline for ``duration_s`` of sim time.
-
-    Args:
-        plant_params: Flat plant parameters (``plant`` section of a scenario).
-        controller_params: Flat controller parameters (``controller`` section).
-        duration_s: Sim time (s); ``round(duration_s * rate_hz)`` samples are produced.
-    """
-    cfg, sim = build_plant(plant_params)
-    law, _ = build_control_law(controller_params)
-    n = int(round(duration_s * cfg.rate_hz))
-    dt = sim.dt
-    cols: dict[str, list[Any]] = {k: [] for k in (
-        't', 'position', 'velocity', 'true_state', 'reference', 'error', 'effort', 'voltage',
-        'applied_voltage', 'torque')}
-    signals: dict[str, list[float]] = {}
-    for _ in range(n):
-        m = sim.measure()
-        out = law.compute(m.t, m.position, m.velocity, dt)
-        cols['t'].append(m.t)
-        cols['position'].append(m.position)
-        cols['velocity'].append(m.velocity)
-        cols['true_state'].append(sim.state)
-        cols['reference'].append(out.reference.position)
-        cols['error'].append(out.error)
-        cols['effort'].append(out.effort)
-        cols['voltage'].append(out.voltage)
-        cols['applied_voltage'].append(m.voltage)
-        cols['torque'].append(m.effort[sim.model.actuated_joint])
-        for key, value in out.signals.items():
-            signals.setdefault(key, []).append(value)
-        sim.step(out.voltage)
-    arrays = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
-    return Trace(signals={k: np.asarray(v) for k, v in signals.items()}, **arrays)

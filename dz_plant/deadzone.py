@@ -22,17 +22,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dz_plant.errors import ParameterError
+from dz_plant.kernels import deadzone as _k
+from dz_plant.kernels.deadzone import deadzone_at_rows, deadzone_parameters_rows
 
 __all__ = ['DeadZone', 'deadzone_output', 'from_paper001']
 
 
+@numba.vectorize(['float64(float64, float64, float64, float64, float64)'], cache=True)
+def _deadzone_ufunc(v: float, m_p: float, b_p: float, m_n: float, b_n: float) -> float:
+    return _k.deadzone_output(v, m_p, b_p, m_n, b_n)
+
+
 def deadzone_output(v: ArrayLike, m_p: ArrayLike, b_p: ArrayLike, m_n: ArrayLike,
                     b_n: ArrayLike) -> NDArray[np.float64]:
-    """Evaluate ``DZ(v)`` elementwise with broadcasting.
+    """Evaluate ``DZ(v)`` elementwise with broadcasting (the kernel
+    :func:`dz_plant.kernels.deadzone.deadzone_output` on each element).
 
     Args:
         v: Input (V).
@@ -44,10 +53,7 @@ def deadzone_output(v: ArrayLike, m_p: ArrayLike, b_p: ArrayLike, m_n: ArrayLike
     Returns:
         The dead-zone output, same broadcast shape as the inputs.
     """
-    v = np.asarray(v, dtype=float)
-    right = np.asarray(m_p) * (v - b_p)
-    left = np.asarray(m_n) * (v - b_n)
-    return np.where(v >= b_p, right, np.where(v <= b_n, left, 0.0))
+    return _deadzone_ufunc(v, m_p, b_p, m_n, b_n)
 
 
 @dataclass(frozen=True)
@@ -109,17 +115,26 @@ class DeadZone:
         """True when any parameter has a non-zero variation amplitude."""
         return any(a != 0.0 for a in (self.m_p_amp, self.b_p_amp, self.m_n_amp, self.b_n_amp))
 
+    def block(self) -> NDArray[np.float64]:
+        """The kernels' parameter block (:data:`dz_plant.kernels.deadzone.DZ_SIZE` floats)."""
+        return np.array([self.m_p, self.b_p, self.m_n, self.b_n, self.m_p_amp, self.b_p_amp,
+                         self.m_n_amp, self.b_n_amp, self.omega, self.phase,
+                         1.0 if self.time_varying else 0.0])
+
     def parameters_at(self, t: ArrayLike = 0.0) -> tuple[NDArray[np.float64], ...]:
-        """Return ``(m_p, b_p, m_n, b_n)`` at time ``t`` (s), broadcast over ``t``."""
-        s = np.sin(self.omega * np.asarray(t, dtype=float) + self.phase)
-        return (self.m_p + self.m_p_amp * s, self.b_p + self.b_p_amp * s,
-                self.m_n + self.m_n_amp * s, self.b_n + self.b_n_amp * s)
+        """Return ``(m_p, b_p, m_n, b_n)`` at time ``t`` (s), shaped like ``t``."""
+        t = np.asarray(t, dtype=float)
+        out = np.empty((4, t.size))
+        deadzone_parameters_rows(t.ravel(), self.block(), out)
+        return tuple(row.reshape(t.shape) for row in out)
 
     def __call__(self, v: ArrayLike, t: ArrayLike = 0.0) -> NDArray[np.float64]:
-        """Dead-zone output for input ``v`` (V) at time ``t`` (s)."""
-        if not self.time_varying:
-            return deadzone_output(v, self.m_p, self.b_p, self.m_n, self.b_n)
-        return deadzone_output(v, *self.parameters_at(t))
+        """Dead-zone output for input ``v`` (V) at time ``t`` (s), broadcast over both."""
+        v, t = np.broadcast_arrays(np.asarray(v, dtype=float), np.asarray(t, dtype=float))
+        out = np.empty(v.size)
+        deadzone_at_rows(np.ascontiguousarray(v).ravel(), np.ascontiguousarray(t).ravel(),
+                         self.block(), out)
+        return out.reshape(v.shape)
 
     def bounds(self) -> tuple[float, float, float]:
         """Return ``(m_min, b_p_max, b_n_min)`` over all times (paper 001, Assumption 2)."""

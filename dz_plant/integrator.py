@@ -1,11 +1,8 @@
-"""Fixed-step integration with the input held between samples, and delay history buffers.
+"""Integration helpers around the integrator kernels (:mod:`dz_plant.kernels.integrator`).
 
-The plant samples at ``fs`` (2 kHz by default) and holds the command over each period (zero-order
-hold). :func:`rk4_step` advances one period with ``substeps`` classical RK4 steps. Delayed terms
-read the state at ``t - tau`` from a :class:`DelayBuffer`, which stores the state and its
-derivative at every substep and interpolates with cubic Hermite polynomials between them, so
-reads at RK4 stage times (half steps) keep fourth-order accuracy; at grid times the read is the
-stored value itself.
+:func:`rk4_step` is the classical RK4 step for any Python right-hand side (the combination
+arithmetic is the kernels'); :class:`DelayBuffer` is the delay history ring, for reading
+``x(t - tau)`` by cubic Hermite interpolation between stored samples.
 """
 from __future__ import annotations
 
@@ -13,6 +10,9 @@ from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
+
+from dz_plant.kernels.integrator import (history_capacity, history_push, history_read,
+                                         rk4_combine, rk4_stage)
 
 __all__ = ['DelayBuffer', 'rk4_step']
 
@@ -31,11 +31,21 @@ def rk4_step(f: Derivative, t: float, x: NDArray[np.float64], h: float) -> NDArr
     Returns:
         The state at ``t + h``.
     """
-    k1 = f(t, x)
-    k2 = f(t + 0.5 * h, x + 0.5 * h * k1)
-    k3 = f(t + 0.5 * h, x + 0.5 * h * k2)
-    k4 = f(t + h, x + h * k3)
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    x = np.asarray(x, dtype=float)
+    flat = np.ascontiguousarray(x).ravel()
+
+    def stage(c: float, k: NDArray[np.float64]) -> NDArray[np.float64]:
+        y = np.empty_like(flat)
+        rk4_stage(flat, c, np.ascontiguousarray(k, dtype=float).ravel(), y)
+        return y.reshape(x.shape)
+
+    k1 = np.asarray(f(t, x), dtype=float)
+    k2 = np.asarray(f(t + 0.5 * h, stage(0.5 * h, k1)), dtype=float)
+    k3 = np.asarray(f(t + 0.5 * h, stage(0.5 * h, k2)), dtype=float)
+    k4 = np.asarray(f(t + h, stage(h, k3)), dtype=float)
+    out = np.empty_like(flat)
+    rk4_combine(flat, h, *(np.ascontiguousarray(k).ravel() for k in (k1, k2, k3, k4)), out)
+    return out.reshape(x.shape)
 
 
 class DelayBuffer:
@@ -56,43 +66,30 @@ class DelayBuffer:
             raise ValueError(f'delay must be > 0, got {tau}')
         self.tau = float(tau)
         self.h = float(h)
-        # Keep enough samples to cover [t - tau - h, t] plus margin for stage times.
-        self._capacity = int(np.ceil(tau / h)) + 4
-        shape = (self._capacity,) + np.shape(x0)
-        self._x = np.zeros(shape)
-        self._dx = np.zeros(shape)
-        self._x0 = np.array(x0, dtype=float)
+        # The interpolation is elementwise, so a state of any shape is stored flat.
+        self._shape = np.shape(x0)
+        self._x0 = np.array(x0, dtype=float).ravel()
         self._t0 = float(t0)
+        cap = history_capacity(self.tau, self.h)
+        self._x = np.zeros((cap, self._x0.size))
+        self._dx = np.zeros((cap, self._x0.size))
         self._count = 0  # samples stored so far; sample i is at t0 + i h
 
     def push(self, x: NDArray[np.float64], dx: NDArray[np.float64]) -> None:
         """Store the state and its derivative at the next grid time ``t0 + count h``."""
-        i = self._count % self._capacity
-        self._x[i] = x
-        self._dx[i] = dx
-        self._count += 1
-
-    def _sample(self, k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        if k >= self._count or k < self._count - self._capacity:
-            raise IndexError(f'delay buffer sample {k} is not held (have {self._count})')
-        i = k % self._capacity
-        return self._x[i], self._dx[i]
+        self._count = history_push(self._x, self._dx, self._count,
+                                   np.asarray(x, dtype=float).ravel(),
+                                   np.asarray(dx, dtype=float).ravel())
 
     def read(self, t: float) -> NDArray[np.float64]:
-        """State at ``t - tau``: constant initial history before ``t0``, else interpolated."""
-        s = (t - self.tau - self._t0) / self.h
-        if s <= 0.0:
-            return self._x0
-        k = int(np.floor(s + 1e-9))
-        frac = s - k
-        if frac < 1e-9:
-            return self._sample(k)[0].copy()
-        x_a, d_a = self._sample(k)
-        x_b, d_b = self._sample(k + 1)
-        # Cubic Hermite basis on [0, 1].
-        f2, f3 = frac * frac, frac * frac * frac
-        h00 = 2 * f3 - 3 * f2 + 1
-        h10 = f3 - 2 * f2 + frac
-        h01 = -2 * f3 + 3 * f2
-        h11 = f3 - f2
-        return h00 * x_a + h10 * self.h * d_a + h01 * x_b + h11 * self.h * d_b
+        """State at ``t - tau``: constant initial history before ``t0``, else interpolated.
+
+        Raises:
+            IndexError: when a sample needed was overwritten or is not stored yet.
+        """
+        out = np.empty_like(self._x0)
+        if not history_read(float(t), self.tau, self.h, self._t0, self._x0, self._x, self._dx,
+                            self._count, out):
+            raise IndexError(f'delay buffer: x({t} - {self.tau}) is not held '
+                             f'(have {self._count} samples)')
+        return out.reshape(self._shape)

@@ -15,12 +15,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dz_plant.errors import ParameterError
+from dz_plant.kernels import sensors as _k
+from dz_plant.kernels.sensors import dac_convert_rows
 
 __all__ = ['SensorConfig', 'Dac', 'quantize']
+
+
+@numba.vectorize(['float64(float64, float64)'], cache=True)
+def _quantize_ufunc(x: float, quantum: float) -> float:
+    return _k.quantize(x, quantum)
 
 
 @dataclass(frozen=True)
@@ -71,15 +79,13 @@ class SensorConfig:
 
 
 def quantize(x: ArrayLike, quantum: ArrayLike) -> NDArray[np.float64]:
-    """Round ``x`` to the nearest multiple of ``quantum``; a zero quantum passes ``x`` through."""
-    x = np.asarray(x, dtype=float)
-    q = np.asarray(quantum, dtype=float)
-    safe = np.where(q > 0.0, q, 1.0)
-    return np.where(q > 0.0, np.round(x / safe) * safe, x)
+    """Round ``x`` to the nearest multiple of ``quantum``; a zero quantum passes ``x`` through
+    (the kernel :func:`dz_plant.kernels.sensors.quantize`, broadcast)."""
+    return _quantize_ufunc(x, quantum)
 
 
 class Dac:
-    """Quantizing, saturating DAC.
+    """Quantizing, saturating DAC (the kernel :func:`dz_plant.kernels.sensors.dac_convert`).
 
     Args:
         config: DAC range and resolution.
@@ -91,16 +97,14 @@ class Dac:
         self.bits = config.dac_bits
         self.lsb = (self.v_max - self.v_min) / 2 ** self.bits if self.bits else 0.0
         self.v_top = self.v_max - self.lsb if self.bits else self.v_max
+        #: The kernels' DAC block (:data:`dz_plant.kernels.sensors.SENSOR_SIZE` floats).
+        self.block = np.array([self.v_min, self.v_max, self.lsb, self.v_top,
+                               float(2 ** self.bits - 1) if self.bits else 0.0])
 
     def convert(self, v: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Return the output voltage (V) for the commanded ``v`` and whether it saturated."""
         v = np.asarray(v, dtype=float)
-        if self.bits:
-            # Clip first: a huge (finite) command would overflow the code computation.
-            span = np.clip(v, self.v_min - self.lsb, self.v_max + self.lsb) - self.v_min
-            code = np.round(span / self.lsb)
-            out = self.v_min + np.clip(code, 0, 2 ** self.bits - 1) * self.lsb
-        else:
-            out = np.clip(v, self.v_min, self.v_max)
-        saturated = (v < self.v_min) | (v > self.v_top)
-        return out, saturated
+        out = np.empty(v.size)
+        saturated = np.empty(v.size, dtype=np.bool_)
+        dac_convert_rows(np.ascontiguousarray(v).ravel(), self.block, out, saturated)
+        return out.reshape(v.shape), saturated.reshape(v.shape)

@@ -16,9 +16,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from dz_plant.deadzone import DeadZone
 from dz_plant.errors import ParameterError
-from dz_plant.integrator import DelayBuffer, rk4_step
 from dz_plant.models.base import PlantModel
-from dz_plant.sensors import Dac, SensorConfig, quantize
+from dz_plant.kernels import plant as _k
+from dz_plant.kernels.integrator import history_capacity
+from dz_plant.sensors import Dac, SensorConfig
 
 __all__ = ['Measurement', 'PlantSimulator']
 
@@ -49,6 +50,10 @@ class Measurement:
 class PlantSimulator:
     """A plant model driven through a dead-zone by a DAC, observed through emulated sensors.
 
+    Each sample is one call of the kernel :func:`dz_plant.kernels.plant.plant_step` on three
+    arrays this object owns (constants, state, buffers); the offline loop and the batch engine
+    call the same kernel on the same arrays (:meth:`kernel_arrays`).
+
     Args:
         model: The plant dynamics.
         deadzone: The actuator dead-zone (the truth, not the controller's estimate).
@@ -66,40 +71,82 @@ class PlantSimulator:
         if substeps < 1:
             raise ParameterError(f'substeps must be >= 1, got {substeps}')
         self.model = model
-        self.deadzone = deadzone
         self.dt = float(dt)
         self.substeps = int(substeps)
         self.sensors = sensors if sensors is not None else SensorConfig()
         self.dac = Dac(self.sensors)
-        self._quantum = np.array([self.sensors.position_quantum(k) for k in model.joint_kinds])
         if initial_state is None or len(np.atleast_1d(initial_state)) == 0:
-            self._x0 = np.asarray(model.default_initial_state(), dtype=float)
+            x0 = np.asarray(model.default_initial_state(), dtype=float)
         else:
-            self._x0 = np.asarray(initial_state, dtype=float)
-        if self._x0.shape != (model.n_states,) or not np.all(np.isfinite(self._x0)):
+            x0 = np.asarray(initial_state, dtype=float)
+        if x0.shape != (model.n_states,) or not np.all(np.isfinite(x0)):
             raise ParameterError(
                 f'initial_state must be {model.n_states} finite numbers '
-                f'({", ".join(model.state_names)}), got {self._x0.tolist()}')
-        self._lock_mask = model.lock_mask()
-        self.locked = False
+                f'({", ".join(model.state_names)}), got {x0.tolist()}')
+        self._x0 = x0
+        nx, nj = model.n_states, len(model.joint_names)
+        quantum = [self.sensors.position_quantum(k) for k in model.joint_kinds]
+        tau = model.delay_s
+        cap = history_capacity(tau, self.dt / self.substeps) if tau > 0.0 else 1
+        blocks = [deadzone.block(), self.dac.block, np.array(quantum, dtype=float),
+                  np.array(model.position_index, dtype=float),
+                  model.lock_mask().astype(float), x0, model.kernel_params()]
+        header = np.zeros(_k.C_HEADER)
+        header[[_k.C_MODEL, _k.C_NX, _k.C_NJ, _k.C_ACT, _k.C_DT, _k.C_SUBSTEPS, _k.C_HISTORY,
+                _k.C_TAU, _k.C_CAP]] = (model.kernel_id, nx, nj, model.actuated_joint, self.dt,
+                                        self.substeps, 1.0 if tau > 0.0 else 0.0, tau, cap)
+        offset = _k.C_HEADER
+        for slot, block in zip((_k.C_DZ, _k.C_DAC, _k.C_QUANTUM, _k.C_POSIDX, _k.C_LOCK,
+                                _k.C_X0, _k.C_PARAMS), blocks):
+            header[slot] = offset
+            offset += block.size
+        header[_k.C_NPARAMS] = blocks[-1].size
+        #: Constants, state and buffers of the plant kernel (see :mod:`dz_plant.kernels.plant`).
+        self.c = np.concatenate([header, *blocks])
+        self.s = np.zeros(_k.S_HEADER + nx + 2 * nj)
+        self.buf = np.zeros((2 * cap + 8, nx))
+        self._deadzone = deadzone
+        self._nx, self._nj = nx, nj
         self.reset()
 
     # -- state -----------------------------------------------------------------------------
     def reset(self) -> None:
         """Return to the initial state at ``t = 0``, re-seed the noise, clear the history."""
-        self.step_index = 0
-        self.x = self._x0.copy()
+        locked = self.s[_k.S_LOCKED]
+        _k.plant_reset(self.c, self.s, self.buf)
+        self.s[_k.S_LOCKED] = locked
         self._rng = np.random.default_rng(self.sensors.seed)
-        self._voltage = 0.0
-        self._saturated = False
-        self._effort = 0.0
-        self._prev_position = quantize(self.model.joint_positions(self.x), self._quantum)
-        self._velocity = np.zeros_like(self._prev_position)
-        self._history: DelayBuffer | None = None
-        if self.model.delay_s > 0.0:
-            h = self.dt / self.substeps
-            self._history = DelayBuffer(self.model.delay_s, h, self.x)
-            self._history.push(self.x, self._rhs_delayed(0.0, self.x, 0.0))
+
+    @property
+    def deadzone(self) -> DeadZone:
+        """The true dead-zone; assigning one takes effect from the next sample."""
+        return self._deadzone
+
+    @deadzone.setter
+    def deadzone(self, deadzone: DeadZone) -> None:
+        o = int(self.c[_k.C_DZ])
+        block = deadzone.block()
+        self.c[o:o + block.size] = block
+        self._deadzone = deadzone
+
+    @property
+    def locked(self) -> bool:
+        """Whether the rotor is blocked (the states of :meth:`PlantModel.lock_mask` frozen)."""
+        return bool(self.s[_k.S_LOCKED])
+
+    @locked.setter
+    def locked(self, value: bool) -> None:
+        self.s[_k.S_LOCKED] = 1.0 if value else 0.0
+
+    @property
+    def step_index(self) -> int:
+        """Index ``k`` of the current sample."""
+        return int(self.s[_k.S_STEP])
+
+    @property
+    def x(self) -> NDArray[np.float64]:
+        """The true state (a view: the kernel updates it in place)."""
+        return self.s[_k.S_HEADER:_k.S_HEADER + self._nx]
 
     @property
     def t(self) -> float:
@@ -111,16 +158,26 @@ class PlantSimulator:
         """A copy of the true state (unmeasured entries included)."""
         return self.x.copy()
 
+    def kernel_arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                     NDArray[np.float64]]:
+        """``(c, s, buf)``: the arrays :func:`dz_plant.kernels.plant.plant_step` works on."""
+        return self.c, self.s, self.buf
+
     # -- one sample --------------------------------------------------------------------------
+    def torque_noise(self) -> float:
+        """The next torque-sensor noise draw (N m or N); 0 without noise."""
+        noise = self.sensors.torque_noise_std
+        return self._rng.normal(0.0, noise) if noise > 0.0 else 0.0
+
     def measure(self) -> Measurement:
         """The sensors' reading at the current sample."""
-        effort = np.zeros(len(self.model.joint_names))
-        noise = self.sensors.torque_noise_std
-        effort[self.model.actuated_joint] = self._effort + (
-            self._rng.normal(0.0, noise) if noise > 0.0 else 0.0)
-        return Measurement(step=self.step_index, t=self.t,
-                           position=self._prev_position.copy(), velocity=self._velocity.copy(),
-                           effort=effort, voltage=self._voltage, saturated=self._saturated)
+        s, nx, nj = self.s, self._nx, self._nj
+        o = _k.S_HEADER + nx
+        effort = np.zeros(nj)
+        effort[self.model.actuated_joint] = s[_k.S_EFFORT] + self.torque_noise()
+        return Measurement(step=self.step_index, t=self.t, position=s[o:o + nj].copy(),
+                           velocity=s[o + nj:o + 2 * nj].copy(), effort=effort,
+                           voltage=float(s[_k.S_VOLTAGE]), saturated=bool(s[_k.S_SATURATED]))
 
     def step(self, command_v: float, enabled: bool = True) -> None:
         """Apply ``command_v`` (V) through the DAC over one period and advance to the next sample.
@@ -128,52 +185,13 @@ class PlantSimulator:
         Args:
             command_v: Amplifier input voltage (V); must be finite (the node rejects others).
             enabled: ``False`` is torque-off: the amplifier output is 0 whatever the command.
+
+        Raises:
+            ValueError: for a non-finite command.
+            RuntimeError: when the delay history no longer holds a sample it needs (a substep
+                shorter than the ring was sized for: a defect, not a user error).
         """
         if not np.isfinite(command_v):
             raise ValueError(f'command must be finite, got {command_v!r}')
-        v_out, saturated = self.dac.convert(command_v)
-        self._voltage = float(v_out) if enabled else 0.0
-        self._saturated = bool(saturated) and enabled
-        t0 = self.t
-        h = self.dt / self.substeps
-        x = self.x
-        for i in range(self.substeps):
-            t = t0 + i * h
-            x_new = self._integrate(t, x, h, enabled)
-            if self.locked:
-                x_new = np.where(self._lock_mask, x, x_new)
-            x = x_new
-            if self._history is not None:
-                self._history.push(x, self._rhs_delayed(t + h, x, self._torque(t + h, enabled)))
-        self.x = x
-        self.step_index += 1
-        self._effort = float(self._torque(self.t, enabled))
-        position = quantize(self.model.joint_positions(self.x), self._quantum)
-        self._velocity = (position - self._prev_position) / self.dt
-        self._prev_position = position
-
-    # -- internals ---------------------------------------------------------------------------
-    def _torque(self, t: float, enabled: bool) -> float:
-        return float(self.deadzone(self._voltage, t)) if enabled else 0.0
-
-    def _rhs_delayed(self, t: float, x: NDArray[np.float64], u: float) -> NDArray[np.float64]:
-        assert self._history is not None
-        return self.model.dynamics(t, x, u, self._history.read(t))
-
-    def _integrate(self, t: float, x: NDArray[np.float64], h: float,
-                   enabled: bool) -> NDArray[np.float64]:
-        model = self.model
-        if self._history is not None:
-            history = self._history
-
-            def f(s: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
-                return model.dynamics(s, y, self._torque(s, enabled), history.read(s))
-        elif self.deadzone.time_varying:
-            def f(s: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
-                return model.dynamics(s, y, self._torque(s, enabled))
-        else:
-            u = self._torque(t, enabled)  # the held command gives a constant torque
-
-            def f(s: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
-                return model.dynamics(s, y, u)
-        return rk4_step(f, t, x, h)
+        if _k.plant_step(self.c, self.s, self.buf, float(command_v), bool(enabled)):
+            raise RuntimeError('plant kernel: the delay history does not hold x(t - tau)')

@@ -53,7 +53,7 @@ from numpy.typing import ArrayLike, NDArray
 from dz_control.controllers.base import Controller, MeasuredState
 from dz_control.reference import ReferenceSample
 from dz_plant.errors import ParameterError
-from dz_plant.models.base import stack_last, validate_params
+from dz_plant.models.base import validate_params
 
 __all__ = ['AFRC', 'ARC', 'AdaptiveRobust', 'AdaptiveRobustGains', 'FUZZY_CENTERS',
            'FUZZY_SCALE', 'FUZZY_WIDTH', 'fuzzy_basis', 'project']
@@ -202,7 +202,7 @@ class AdaptiveRobust(Controller):
         z = de + p.k_z * e
         x2eq = ref.velocity - p.k_z * e
         dx2eq = ref.acceleration - p.k_z * de
-        phi = stack_last(-dx2eq, -x2, 1.0) if batch else np.array([-dx2eq, -x2, 1.0])
+        phi = np.stack(np.broadcast_arrays(-dx2eq, -x2, 1.0), -1) if batch else np.array([-dx2eq, -x2, 1.0])
 
         u_a = -p.k_a * z - (np.vecdot(self.theta_hat, phi) if batch
                             else float(self.theta_hat @ phi))

@@ -19,8 +19,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dz_plant.errors import ParameterError
+from dz_plant.kernels.dynamics import MODEL_IDS, dynamics_rows, python_model_id
 
-__all__ = ['PlantModel', 'JointKind', 'stack_last', 'validate_params']
+__all__ = ['PlantModel', 'JointKind', 'validate_params']
 
 #: Joint kinds decide the default encoder quantum: 'revolute' (rad), 'prismatic' (m) or
 #: 'state' (an abstract state of paper 001, not quantized).
@@ -51,20 +52,6 @@ def validate_params(params: Any, prefix: str = 'physics') -> None:
                 raise ParameterError(f'{name} must be >= {lo}, got {value}')
         if hi is not None and value > hi:
             raise ParameterError(f'{name} must be <= {hi}, got {value}')
-
-
-def stack_last(*parts: Any) -> NDArray[np.float64]:
-    """Stack broadcast parts along a new last axis: ``(...)`` parts give ``(..., len(parts))``.
-
-    The models' derivative assembly. Filling a preallocated array is several times cheaper than
-    ``np.stack(np.broadcast_arrays(...))`` for the one-run case (scalars), where it is called
-    four times per sample by RK4, and equal for batches.
-    """
-    shape = np.broadcast_shapes(*(np.shape(p) for p in parts))
-    out = np.empty(shape + (len(parts),))
-    for i, part in enumerate(parts):
-        out[..., i] = part
-    return out
 
 
 class PlantModel(ABC):
@@ -109,10 +96,27 @@ class PlantModel(ABC):
         """Delay of the delayed terms (s); 0 when the model has none."""
         return 0.0
 
-    @abstractmethod
+    @property
+    def kernel_id(self) -> int:
+        """The model's id in the kernels' dispatch: its compiled kernel
+        (:data:`dz_plant.kernels.dynamics.MODEL_IDS`), or, for a model class that implements
+        :meth:`dynamics` in Python, a callback id (:func:`~dz_plant.kernels.dynamics.python_model_id`)."""
+        if type(self).dynamics is not PlantModel.dynamics or self.name not in MODEL_IDS:
+            return python_model_id(self)
+        return MODEL_IDS[self.name]
+
+    def kernel_params(self) -> NDArray[np.float64]:
+        """The parameter block the kernels read: the fields of :attr:`params` in declaration
+        order, booleans as 0/1 (each model's kernel module lists the order)."""
+        return np.array([float(getattr(self.params, f.name))
+                         for f in dataclasses.fields(self.params)])
+
     def dynamics(self, t: float, x: NDArray[np.float64], u: NDArray[np.float64] | float,
                  x_delayed: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """State derivative ``x'`` at time ``t`` (s).
+        """State derivative ``x'`` at time ``t`` (s): the model's compiled kernel, row by row.
+
+        A plug-in model written in Python overrides this method; the kernels then call the
+        override back (see :attr:`kernel_id`).
 
         Args:
             t: Time (s).
@@ -122,7 +126,25 @@ class PlantModel(ABC):
 
         Returns:
             ``x'``, shape ``(..., n_states)``.
+
+        Raises:
+            ValueError: for a delay model called without ``x_delayed``.
         """
+        x = np.asarray(x, dtype=float)
+        if self.delay_s > 0.0 and x_delayed is None:
+            raise ValueError(f'model {self.name!r} has delayed terms: pass x_delayed = '
+                             'x(t - delay_s)')
+        rows = np.ascontiguousarray(x.reshape(-1, self.n_states))
+        uu = np.ascontiguousarray(np.broadcast_to(np.asarray(u, dtype=float), x.shape[:-1])
+                                  ).reshape(-1)
+        xd = (np.zeros_like(rows) if x_delayed is None else np.ascontiguousarray(
+            np.broadcast_to(np.asarray(x_delayed, dtype=float), x.shape)).reshape(rows.shape))
+        if self.name not in MODEL_IDS:
+            raise NotImplementedError(f'model {self.name!r} has no compiled kernel: its class '
+                                      'must implement dynamics()')
+        out = np.empty_like(rows)
+        dynamics_rows(MODEL_IDS[self.name], float(t), rows, uu, xd, self.kernel_params(), out)
+        return out.reshape(x.shape)
 
     @abstractmethod
     def default_initial_state(self) -> NDArray[np.float64]:

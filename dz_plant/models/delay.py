@@ -45,7 +45,8 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dz_plant.models.base import PlantModel, stack_last
+from dz_plant.kernels import delay as _k
+from dz_plant.models.base import PlantModel
 
 __all__ = ['DelayExample1', 'DelayExample1Params', 'DelayExample2', 'DelayExample2Params',
            'real_power']
@@ -69,9 +70,7 @@ def real_power(x: ArrayLike, p: int, q: int) -> NDArray[np.float64]:
         raise ValueError(f'real_power needs an odd positive denominator, got {q}')
     if p < 0:
         raise ValueError(f'real_power needs a non-negative numerator, got {p}')
-    x = np.asarray(x, dtype=float)
-    magnitude = np.abs(x) ** (p / q)
-    return np.sign(x) * magnitude if p % 2 else magnitude
+    return np.vectorize(lambda v: _k.real_power(v, p, q), otypes=[float])(x)
 
 
 def _delay_field(default: float, paper: str) -> float:
@@ -100,12 +99,6 @@ class DelayExample2Params:
                'real branch |x2|^(2/3)'})
 
 
-def _require_history(x_delayed: NDArray[np.float64] | None, name: str) -> NDArray[np.float64]:
-    if x_delayed is None:
-        raise ValueError(f'model {name!r} has delayed terms: pass x_delayed = x(t - delay_s)')
-    return np.asarray(x_delayed, dtype=float)
-
-
 class _DelayModel(PlantModel):
     """A paper 001 system: the delay ``tau`` is the ``delay_s`` physics parameter."""
 
@@ -130,23 +123,6 @@ class DelayExample1(_DelayModel):
     effort_unit: ClassVar[str] = '1'
     params: DelayExample1Params
 
-    def dynamics(self, t: float, x: NDArray[np.float64], u: NDArray[np.float64] | float,
-                 x_delayed: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """``x'`` of eq. 38 for ``x = [eta, x1, x2]`` of shape ``(..., 3)``.
-
-        Args:
-            t: Time (s).
-            x: State ``[eta, x1, x2]`` (dimensionless), shape ``(..., 3)``.
-            u: Dead-zone output ``u(v)``, broadcasting against ``x[..., 0]``.
-            x_delayed: ``x(t - tau)``, same shape as ``x``; required.
-        """
-        xd = _require_history(x_delayed, self.name)
-        eta, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
-        d_eta = -eta + 0.5 * x1
-        d_x1 = x2 + real_power(xd[..., 1], 5, 3)
-        d_x2 = u + real_power(x2, 7, 5) + self.params.disturbance_amplitude * np.sin(t)
-        return stack_last(d_eta, d_x1, d_x2)
-
     def default_initial_state(self) -> NDArray[np.float64]:
         """``eta(0) = 2, x1(0) = 0.5, x2(0) = -2`` (paper 001 section 4, example 1)."""
         return np.array([2.0, 0.5, -2.0])
@@ -165,27 +141,6 @@ class DelayExample2(_DelayModel):
     actuated_joint: ClassVar[int] = 2
     effort_unit: ClassVar[str] = '1'
     params: DelayExample2Params
-
-    def dynamics(self, t: float, x: NDArray[np.float64], u: NDArray[np.float64] | float,
-                 x_delayed: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """``x'`` of eq. 40 for ``x = [eta, x1, x2, x3]`` of shape ``(..., 4)``.
-
-        Args:
-            t: Time (s).
-            x: State ``[eta, x1, x2, x3]`` (dimensionless), shape ``(..., 4)``.
-            u: Dead-zone output ``u(v)``, broadcasting against ``x[..., 0]``.
-            x_delayed: ``x(t - tau)``, same shape as ``x``; required.
-        """
-        xd = _require_history(x_delayed, self.name)
-        eta, x1, x2, x3 = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
-        x2_tau = xd[..., 2]
-        x2_tau_pow = (np.sign(x2_tau) * np.abs(x2_tau) ** (2.0 / 3.0)
-                      if self.params.odd_even_powers else real_power(x2_tau, 2, 3))
-        d_eta = -2.0 * eta + eta * x1 / (1.0 + eta * eta)
-        d_x1 = x2 + real_power(x1, 1, 3) * x2_tau_pow
-        d_x2 = x3 - 5.0 * np.sin(x1) - x2 + np.sin(xd[..., 1])
-        d_x3 = u + 10.0 * x2 - 5.0 * x3
-        return stack_last(d_eta, d_x1, d_x2, d_x3)
 
     def default_initial_state(self) -> NDArray[np.float64]:
         """``eta(0) = 1, x1(0) = 0.5, x2(0) = -0.5, x3(0) = 0`` (paper 001, example 2)."""

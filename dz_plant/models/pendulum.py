@@ -27,7 +27,7 @@ upright pendulum (tested in ``test/unit/test_pendulum.py``).
 
 Coriolis matrix. The printed ``C`` matrices contain copy errors (the Furuta eq. 31 repeats the
 cart's M), so ``C`` is derived from ``M`` by the Christoffel symbols of the first kind,
-:func:`christoffel_coriolis`; with this ``C``, ``M' - 2 C`` is skew-symmetric and the energy
+:func:`dz_plant.kernels.pendulum.pendulum_coriolis`; with this ``C``, ``M' - 2 C`` is skew-symmetric and the energy
 ``q'^T M q' / 2 + V(q)`` is conserved when ``u = 0`` and ``B = 0``.
 
 Lemma 2 of the paper (eqs. 12-16) rewrites the model as ``M q'' = -C_bar q' - N(q, q') + u`` with
@@ -45,53 +45,35 @@ tilt it. The printed figures (``x11`` rising to 10-15) agree with that.
 """
 from __future__ import annotations
 
-from abc import abstractmethod
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from dz_plant.kernels.pendulum import (CART, FURUTA, pendulum_coriolis, pendulum_coriolis_bar,
+                                       pendulum_damping, pendulum_gravity,
+                                       pendulum_mass_gradient, pendulum_mass_matrix,
+                                       pendulum_n_vector, pendulum_terms)
 from dz_plant.models.base import PlantModel
 
-__all__ = ['CartPendulum', 'CartPendulumParams', 'Furuta', 'FurutaParams', 'PendulumModel',
-           'christoffel_coriolis']
+__all__ = ['CartPendulum', 'CartPendulumParams', 'Furuta', 'FurutaParams', 'PendulumModel']
 
 
 def _pos(default: float, doc: str, exclusive: bool = False) -> float:
     return field(default=default, metadata={'min': 0.0, 'min_exclusive': exclusive, 'doc': doc})
 
 
-def _symmetric2(m11: NDArray[np.float64] | float, m12: NDArray[np.float64],
-                m22: NDArray[np.float64] | float) -> NDArray[np.float64]:
-    """Assemble ``[[m11, m12], [m12, m22]]`` with shape ``(..., 2, 2)`` (cheaper than np.stack)."""
-    out = np.empty(np.shape(m12) + (2, 2))
-    out[..., 0, 0] = m11
-    out[..., 0, 1] = m12
-    out[..., 1, 0] = m12
-    out[..., 1, 1] = m22
-    return out
+def _rows(fn: Any, kind: int, p: NDArray[np.float64], n_out: int, *args: Any) -> tuple[Any, ...]:
+    """Evaluate a pendulum kernel ``fn(kind, *scalars, p)`` elementwise over broadcast args."""
+    out = np.vectorize(lambda *a: fn(kind, *a, p), otypes=[float] * n_out)(*args)
+    return out if isinstance(out, tuple) else (out,)
 
 
-def christoffel_coriolis(dm_dq: NDArray[np.float64],
-                         qd: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Coriolis/centripetal matrix from the gradient of the inertia matrix.
-
-    ``C_kj = sum_i c_ijk qd_i`` with the Christoffel symbols
-    ``c_ijk = (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) / 2``. For any symmetric ``M(q)`` this makes
-    ``M' - 2 C`` skew-symmetric.
-
-    Args:
-        dm_dq: ``dm_dq[..., i, k, j] = dM_kj / dq_i``, shape ``(..., n, n, n)``.
-        qd: Generalized velocities, shape ``(..., n)``.
-
-    Returns:
-        ``C``, shape ``(..., n, n)``, in the units of ``M`` per second.
-    """
-    m_dot = np.einsum('...ikj,...i->...kj', dm_dq, qd)   # sum_i dM_kj/dq_i qd_i = M'
-    cross = np.einsum('...jki,...i->...kj', dm_dq, qd)   # sum_i dM_ki/dq_j qd_i
-    grad = np.einsum('...kij,...i->...kj', dm_dq, qd)    # sum_i dM_ij/dq_k qd_i
-    return 0.5 * (m_dot + cross - grad)
+def _matrix(entries: tuple[Any, ...]) -> NDArray[np.float64]:
+    """``(a00, a01, a10, a11)`` of shape ``(...)`` each to one ``(..., 2, 2)`` array."""
+    e = np.broadcast_arrays(*entries)
+    return np.stack([np.stack(e[:2], -1), np.stack(e[2:], -1)], -2)
 
 
 class PendulumModel(PlantModel):
@@ -105,29 +87,38 @@ class PendulumModel(PlantModel):
     velocity_index: ClassVar[tuple[int | None, ...]] = (2, 3)
     actuated_joint: ClassVar[int] = 0
 
-    # -- per-model terms ---------------------------------------------------------------------
-    @abstractmethod
+    #: Which pendulum the kernels of :mod:`dz_plant.kernels.pendulum` evaluate.
+    kind: ClassVar[int]
+
+    def _q(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.asarray(q, dtype=float)[..., 1]
+
     def mass_matrix(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Inertia matrix ``M(q)``, shape ``(..., 2, 2)`` (kg, kg m or kg m^2 entries)."""
+        m11, m12, m22 = _rows(pendulum_mass_matrix, self.kind, self.kernel_params(), 3,
+                              self._q(q))
+        return _matrix((m11, m12, m12, m22))
 
-    @abstractmethod
     def mass_matrix_gradient(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``dM/dq``, shape ``(..., 2, 2, 2)``, element ``[..., i, k, j] = dM_kj/dq_i``."""
+        """``dM/dq``, shape ``(..., 2, 2, 2)``, element ``[..., i, k, j] = dM_kj/dq_i``; only
+        ``th`` (``i = 1``) enters ``M``."""
+        d11, d12 = _rows(pendulum_mass_gradient, self.kind, self.kernel_params(), 2, self._q(q))
+        d11 = np.asarray(d11)
+        out = np.zeros(d11.shape + (2, 2, 2))
+        out[..., 1, :, :] = _matrix((d11, d12, d12, 0.0 * d11))
+        return out
 
     def potential(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """``V = m g l cos th`` (J) of the pendulum on joint 1, shape ``(...)``, zero at
         ``th = pi/2``; both models name its mass, length and ``g`` alike."""
         p = self.params
-        return p.pendulum_mass * p.gravity * p.pendulum_length * np.cos(np.asarray(q)[..., 1])
+        return p.pendulum_mass * p.gravity * p.pendulum_length * np.cos(self._q(q))
 
     def gravity(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """``G(q) = dV/dq = [0, -m g l sin th]`` (N or N m), as printed, shape ``(..., 2)``."""
-        p = self.params
-        th = np.asarray(q, dtype=float)[..., 1]
-        g2 = -p.pendulum_mass * p.gravity * p.pendulum_length * np.sin(th)
-        out = np.zeros(np.shape(g2) + (2,))
-        out[..., 1] = g2
-        return out
+        (g2,) = _rows(pendulum_gravity, self.kind, self.kernel_params(), 1, self._q(q))
+        g2 = np.asarray(g2)
+        return np.stack([np.zeros_like(g2), g2], -1)
 
     def default_initial_state(self) -> NDArray[np.float64]:
         """Joint 0 at rest at 0, pendulum at rest tilted 0.1 rad (where the paper's figures
@@ -135,18 +126,21 @@ class PendulumModel(PlantModel):
         return np.array([0.0, 0.1, 0.0, 0.0])
 
     @property
-    @abstractmethod
     def damping(self) -> NDArray[np.float64]:
         """Diagonal viscous friction ``B``, shape ``(2,)`` (N s/m or N m s/rad)."""
+        return np.array(pendulum_damping(self.kind, self.kernel_params()))
 
-    # -- derived terms -----------------------------------------------------------------------
     def coriolis(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> NDArray[np.float64]:
         """Christoffel ``C(q, q')``, shape ``(..., 2, 2)``."""
-        return christoffel_coriolis(self.mass_matrix_gradient(q), qd)
+        qd = np.asarray(qd, dtype=float)
+        return _matrix(_rows(pendulum_coriolis, self.kind, self.kernel_params(), 4, self._q(q),
+                             qd[..., 0], qd[..., 1]))
 
     def coriolis_bar(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> NDArray[np.float64]:
         """Lemma 2's ``C_bar = M'/2`` (the paper's choice in eqs. 29, 31), shape ``(..., 2, 2)``."""
-        return 0.5 * np.einsum('...ikj,...i->...kj', self.mass_matrix_gradient(q), qd)
+        qd = np.asarray(qd, dtype=float)
+        return _matrix(_rows(pendulum_coriolis_bar, self.kind, self.kernel_params(), 4,
+                             self._q(q), qd[..., 0], qd[..., 1]))
 
     def n_vector(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> NDArray[np.float64]:
         """Lemma 2's ``N(q, q') = G(q) + (C - C_bar) q' + B q'``, shape ``(..., 2)``.
@@ -155,47 +149,18 @@ class PendulumModel(PlantModel):
         actuated entry ``n_1``.
         """
         qd = np.asarray(qd, dtype=float)
-        c_tilde = self.coriolis(q, qd) - self.coriolis_bar(q, qd)
-        return self.gravity(q) + np.einsum('...kj,...j->...k', c_tilde, qd) + self.damping * qd
+        n0, n1 = _rows(pendulum_n_vector, self.kind, self.kernel_params(), 2, self._q(q),
+                       qd[..., 0], qd[..., 1])
+        return np.stack(np.broadcast_arrays(n0, n1), -1)
 
     def coriolis_vector(self, q: NDArray[np.float64],
                         qd: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``C(q, q') q'`` without forming ``C``: ``M' q' - [q'^T (dM/dq_k) q' / 2]_k``.
-
-        The identity holds for the Christoffel ``C`` of any ``M``; it costs two contractions
-        instead of three, which matters in the RK4 inner loop. Shape ``(..., 2)``.
-        """
-        dm = self.mass_matrix_gradient(q)
-        m_dot_qd = np.einsum('...ikj,...i,...j->...k', dm, qd, qd)
-        quad = np.einsum('...kij,...i,...j->...k', dm, qd, qd)
-        return m_dot_qd - 0.5 * quad
-
-    def dynamics(self, t: float, x: NDArray[np.float64], u: NDArray[np.float64] | float,
-                 x_delayed: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """``x' = [q', M^-1 ([u, 0] - C q' - G - B q')]``.
-
-        Args:
-            t: Time (s), unused (autonomous apart from ``u``).
-            x: ``[q1, q2, q1', q2']``, shape ``(..., 4)``.
-            u: Effort on the actuated joint (N or N m), broadcast against ``x[..., 0]``.
-            x_delayed: Unused.
-
-        Returns:
-            ``x'``, shape ``(..., 4)``.
-        """
-        x = np.asarray(x, dtype=float)
-        q, qd = x[..., :2], x[..., 2:]
-        rhs = -self.coriolis_vector(q, qd) - self.gravity(q) - self.damping * qd
-        rhs[..., self.actuated_joint] += u
-        m = self.mass_matrix(q)
-        # Closed-form 2x2 solve: np.linalg.solve's per-call overhead dominated the inner loop.
-        m11, m12, m22 = m[..., 0, 0], m[..., 0, 1], m[..., 1, 1]
-        det = m11 * m22 - m12 * m12
-        out = np.empty(x.shape)
-        out[..., :2] = qd
-        out[..., 2] = (m22 * rhs[..., 0] - m12 * rhs[..., 1]) / det
-        out[..., 3] = (m11 * rhs[..., 1] - m12 * rhs[..., 0]) / det
-        return out
+        """``C(q, q') q'`` without forming ``C``: ``M' q' - [q'^T (dM/dq_k) q' / 2]_k``, the form
+        the dynamics kernel uses. Shape ``(..., 2)``."""
+        qd = np.asarray(qd, dtype=float)
+        c0, c1, _, _ = _rows(pendulum_terms, self.kind, self.kernel_params(), 4, self._q(q),
+                             qd[..., 0], qd[..., 1])
+        return np.stack(np.broadcast_arrays(c0, c1), -1)
 
     def kinetic_energy(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """``q'^T M(q) q' / 2`` (J), shape ``(...)``."""
@@ -237,30 +202,7 @@ class CartPendulum(PendulumModel):
     joint_kinds: ClassVar[tuple[str, ...]] = ('prismatic', 'revolute')
     effort_unit: ClassVar[str] = 'N'
     params: CartPendulumParams
-
-    def mass_matrix(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """See :meth:`PendulumModel.mass_matrix`."""
-        p = self.params
-        th = np.asarray(q, dtype=float)[..., 1]
-        m12 = -p.pendulum_mass * p.pendulum_length * np.cos(th)
-        m11 = p.cart_mass + p.pendulum_mass
-        m22 = p.pendulum_inertia + p.pendulum_mass * p.pendulum_length ** 2
-        return _symmetric2(m11, m12, m22)
-
-    def mass_matrix_gradient(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Only ``dM12/dth = m l sin th`` is non-zero."""
-        p = self.params
-        th = np.asarray(q, dtype=float)[..., 1]
-        out = np.zeros(th.shape + (2, 2, 2))
-        d12 = p.pendulum_mass * p.pendulum_length * np.sin(th)
-        out[..., 1, 0, 1] = d12
-        out[..., 1, 1, 0] = d12
-        return out
-
-    @property
-    def damping(self) -> NDArray[np.float64]:
-        """``[cart_damping, pendulum_damping]``."""
-        return np.array([self.params.cart_damping, self.params.pendulum_damping])
+    kind: ClassVar[int] = CART
 
 
 # -- Furuta pendulum ---------------------------------------------------------------------------
@@ -295,29 +237,4 @@ class Furuta(PendulumModel):
     joint_kinds: ClassVar[tuple[str, ...]] = ('revolute', 'revolute')
     effort_unit: ClassVar[str] = 'N m'
     params: FurutaParams
-
-    def mass_matrix(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """See :meth:`PendulumModel.mass_matrix`."""
-        p = self.params
-        th = np.asarray(q, dtype=float)[..., 1]
-        m11 = p.arm_inertia + p.pendulum_mass * (
-            p.arm_length ** 2 + p.pendulum_length ** 2 * np.sin(th) ** 2)
-        m12 = -p.pendulum_mass * p.pendulum_length * p.arm_length * np.cos(th)
-        m22 = p.pendulum_inertia + p.pendulum_mass * p.pendulum_length ** 2
-        return _symmetric2(m11, m12, m22)
-
-    def mass_matrix_gradient(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``dM11/dth1 = m1 l1^2 sin 2th1``, ``dM12/dth1 = m1 l1 L0 sin th1``; nothing on th0."""
-        p = self.params
-        th = np.asarray(q, dtype=float)[..., 1]
-        out = np.zeros(th.shape + (2, 2, 2))
-        out[..., 1, 0, 0] = p.pendulum_mass * p.pendulum_length ** 2 * np.sin(2.0 * th)
-        d12 = p.pendulum_mass * p.pendulum_length * p.arm_length * np.sin(th)
-        out[..., 1, 0, 1] = d12
-        out[..., 1, 1, 0] = d12
-        return out
-
-    @property
-    def damping(self) -> NDArray[np.float64]:
-        """``[arm_damping, pendulum_damping]``."""
-        return np.array([self.params.arm_damping, self.params.pendulum_damping])
+    kind: ClassVar[int] = FURUTA

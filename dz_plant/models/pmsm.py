@@ -24,11 +24,12 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from dz_plant.models.base import PlantModel, stack_last
+from dz_plant.kernels import pmsm as _k
+from dz_plant.models.base import PlantModel
 
-__all__ = ['PMSMParams', 'PMSM', 'pmsm_dynamics', 'pmsm_unstructured_torque']
+__all__ = ['PMSMParams', 'PMSM', 'pmsm_unstructured_torque']
 
 
 def _pos(default: float, doc: str, exclusive: bool = False) -> float:
@@ -56,33 +57,13 @@ class PMSMParams:
     disturbance_frequency_hz: float = _pos(0.5, 'disturbance frequency f_d (Hz)')
 
 
-def pmsm_unstructured_torque(t: float, theta: NDArray[np.float64] | float,
-                             omega: NDArray[np.float64] | float,
-                             p: PMSMParams) -> NDArray[np.float64] | float:
-    """``T_un(theta, w) + T_d(t)`` (N m): friction, cogging and disturbance as configured."""
-    torque = 0.0 * omega
-    if p.friction_enabled:
-        level = p.coulomb_friction + (p.static_friction - p.coulomb_friction) * np.exp(
-            -(omega / p.stribeck_velocity) ** 2)
-        torque = torque - level * np.tanh(omega / p.friction_smoothing_velocity)
-    if p.cogging_enabled:
-        torque = torque - p.cogging_amplitude * np.sin(p.cogging_periods * theta)
-    if p.disturbance_enabled:
-        torque = torque + p.disturbance_offset + p.disturbance_amplitude * np.sin(
-            2.0 * np.pi * p.disturbance_frequency_hz * t)
-    return torque
-
-
-def pmsm_dynamics(t: float, x: NDArray[np.float64], u: NDArray[np.float64] | float,
-                  p: PMSMParams) -> NDArray[np.float64]:
-    """``x' = f(t, x, u)`` for ``x = [theta (rad), omega (rad/s)]`` and motor torque ``u`` (N m).
-
-    Shapes: ``x`` is ``(..., 2)``, ``u`` broadcasts against ``x[..., 0]``.
-    """
-    theta = x[..., 0]
-    omega = x[..., 1]
-    accel = (u - p.damping * omega + pmsm_unstructured_torque(t, theta, omega, p)) / p.inertia
-    return stack_last(omega, accel)
+def pmsm_unstructured_torque(t: float, theta: ArrayLike, omega: ArrayLike,
+                             p: PMSMParams) -> NDArray[np.float64]:
+    """``T_un(theta, w) + T_d(t)`` (N m): friction, cogging and disturbance as configured
+    (the kernel :func:`dz_plant.kernels.pmsm.pmsm_unstructured_torque`, broadcast)."""
+    block = PMSM(p).kernel_params()
+    return np.vectorize(lambda th, w: _k.pmsm_unstructured_torque(float(t), th, w, block),
+                        otypes=[float])(theta, omega)
 
 
 class PMSM(PlantModel):
@@ -97,11 +78,6 @@ class PMSM(PlantModel):
     velocity_index: ClassVar[tuple[int | None, ...]] = (1,)
     effort_unit: ClassVar[str] = 'N m'
     params: PMSMParams
-
-    def dynamics(self, t: float, x: NDArray[np.float64], u: NDArray[np.float64] | float,
-                 x_delayed: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """See :func:`pmsm_dynamics`."""
-        return pmsm_dynamics(t, x, u, self.params)
 
     def default_initial_state(self) -> NDArray[np.float64]:
         """At rest at the reference's start, ``x_d(0) = 0.27 - 0.1 - 0.09 - 0.08 = 0`` rad."""

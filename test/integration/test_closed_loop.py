@@ -100,7 +100,7 @@ def test_dz_run_identify_then_run(tmp_path):
 def test_ros_lockstep_matches_offline_loop(scenario):
     """Through the real nodes and DDS, lockstep gives the offline closed loop's trajectory (the
     controller takes t and dt from stamps in ns, hence ~1e-13 rather than bit equality)."""
-    from dz_control.scenario import simulate
+    from dz_control.simulate import simulate
     sections = load_scenario(scenario)
     trace = simulate(sections['plant'], sections['controller'], 1.0)
     result = _run(scenario, 1.0)

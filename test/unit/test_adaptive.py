@@ -13,7 +13,8 @@ from dz_control.controllers import MeasuredState, controller_class
 from dz_control.controllers.adaptive import (AFRC, ARC, AdaptiveRobust, AdaptiveRobustGains,
                                              fuzzy_basis, project)
 from dz_control.reference import ReferenceSample
-from dz_control.scenario import load_scenario, simulate
+from dz_control.scenario import load_scenario
+from dz_control.simulate import simulate
 from dz_plant.errors import ParameterError
 from dz_plant.models import make_model
 

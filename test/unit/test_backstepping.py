@@ -15,7 +15,8 @@ from dz_control.controllers.backstepping import (Backstepping, BacksteppingGains
 from dz_control.controllers.base import MeasuredState
 from dz_control.inverse import nonsmooth_inverse
 from dz_control.reference import ReferenceSample
-from dz_control.scenario import load_scenario, simulate
+from dz_control.scenario import load_scenario
+from dz_control.simulate import simulate
 from dz_plant.config import build_plant
 from dz_plant.errors import ParameterError
 from dz_plant.models import make_model

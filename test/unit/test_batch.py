@@ -1,4 +1,4 @@
-"""Batch engine (dz_control/batch.py) against single runs of dz_control.scenario.simulate."""
+"""Batch engine (dz_control/batch.py) against single runs of dz_control.simulate.simulate."""
 from __future__ import annotations
 
 import json
@@ -11,15 +11,11 @@ from dz_control.tools.sweep import main as main_sweep
 from dz_control.batch import simulate_batch
 from dz_control.sweep import (Distribution, parse_distribution,
                               sweep)
-from dz_control.controllers import MeasuredState
-from dz_control.controllers.adaptive import AFRC, ARC, AdaptiveRobustGains
-from dz_control.controllers.pd import PDDZ, PDGravity
-from dz_control.metrics import RunningSummary, summarize
-from dz_control.reference import ReferenceSample
+from dz_control.metrics import summarize
 from dz_control.scenario import select_controller
-from dz_control.scenario import load_scenario, simulate
+from dz_control.scenario import load_scenario
+from dz_control.simulate import simulate
 from dz_plant.errors import ParameterError
-from dz_plant.models import make_model
 
 DURATION = 0.25  # s: 500 samples at 2 kHz, through the transient where the laws differ most
 
@@ -132,72 +128,14 @@ def test_metrics_without_traces_match_traces() -> None:
     assert a.traces is None and not a.diverged.any()
 
 
-# -- batch-capable controllers equal their scalar step --------------------------------------
-
-def _random_gains(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
-    return {'k_z': rng.uniform(50.0, 1500.0, n), 'k_a': rng.uniform(0.1, 2.0, n),
-            'beta_f': rng.uniform(0.2, 1.0, n), 'k_f': rng.uniform(1.0, 10.0, n),
-            'eps': rng.uniform(0.5, 2.0, n), 'b_d': rng.uniform(0.0, 1.0, n),
-            'robust_gain_limit': rng.choice([0.0, 20.0, 60.0], n),
-            'effort_limit': rng.choice([0.0, 0.5, 5.0], n)}
-
-
-@pytest.mark.parametrize('cls', [AFRC, ARC])
-@pytest.mark.parametrize('seed', [0, 1, 2])
-def test_adaptive_batch_step_equals_scalar_steps(cls: type, seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    n = 16
-    gains = _random_gains(rng, n)
-    model = make_model('pmsm')
-    batch = cls(AdaptiveRobustGains(), model)
-    base = AdaptiveRobustGains()
-    import copy
-    batched = copy.copy(base)
-    for k, v in gains.items():
-        object.__setattr__(batched, k, v)
-    batch.params = batched
-    batch.reset()
-    singles = [cls(AdaptiveRobustGains(**{k: float(v[i]) for k, v in gains.items()}), model)
-               for i in range(n)]
-    for _ in range(5):  # several steps: the estimates evolve per run
-        pos = rng.normal(0.0, 0.3, (n, 1))
-        vel = rng.normal(0.0, 2.0, (n, 1))
-        ref = ReferenceSample(*rng.normal(0.0, 1.0, 3))
-        u = batch.step(MeasuredState(0.0, pos, vel), ref, 5e-4)
-        assert u.shape == (n,)
-        for i, ctrl in enumerate(singles):
-            ui = ctrl.step(MeasuredState(0.0, pos[i], vel[i]), ref, 5e-4)
-            assert isinstance(ui, float)
-            assert u[i] == ui
-            np.testing.assert_array_equal(batch.theta_hat[i], ctrl.theta_hat)
-            assert np.broadcast_to(batch.lambda_hat, (n,))[i] == ctrl.lambda_hat
-            for key, value in ctrl.signals().items():
-                assert batch.signals()[key][i] == value, key
-
-
-@pytest.mark.parametrize('cls', [PDDZ, PDGravity])
-def test_pd_batch_step_equals_scalar_steps(cls: type) -> None:
-    rng = np.random.default_rng(5)
-    n = 12
-    model = make_model('furuta')
-    batch = cls(None, model)
-    pos = rng.normal(0.0, 0.2, (n, 2))
-    vel = rng.normal(0.0, 1.0, (n, 2))
-    vel[0, 1] = 0.0  # sign(0) = 0
-    ref = ReferenceSample(0.01, 0.0, 0.0)
-    u = batch.step(MeasuredState(0.0, pos, vel), ref, 5e-4)
-    for i in range(n):
-        single = cls(None, model)
-        assert single.step(MeasuredState(0.0, pos[i], vel[i]), ref, 5e-4) == u[i]
-
-
 # -- errors ----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize(('variations', 'match'), [
     ({'physics.inertia': [0.04]}, 'must start with plant. or controller.'),
     ({'plant.rate_hz': [1000.0]}, 'unsupported variation'),
+    ({'controller.inverse': [1.0]}, 'unsupported variation'),
     ({'plant.physics.inertia': [0.04, 0.05], 'controller.k_dz': [10.0]}, 'same length'),
-    ({'plant.physics.inertia': [0.04, -0.05]}, r'plant run 1: physics.inertia must be > 0'),
+    ({'plant.physics.inertia': [0.04, -0.05]}, r'plant run 1: physics.inertia must be'),
     ({'controller.deadzone.m_p': [0.0]}, r'controller run 0: deadzone.m_p must be > 0'),
     ({'controller.gains.k_z': [float('nan')]}, 'must be finite'),
     ({'plant.physics.bogus': [1.0]}, 'plant run 0'),
@@ -208,25 +146,14 @@ def test_bad_variations_name_the_parameter(variations: dict, match: str) -> None
         simulate_batch(plant, ctrl, 0.01, variations)
 
 
-def test_controller_without_batch_support_is_refused() -> None:
+def test_every_controller_runs_in_a_batch() -> None:
+    """Backstepping on a delay plant too: each run is the single run of its parameters."""
     plant, ctrl = _sections('delay_example_1')
-    with pytest.raises(ParameterError, match='no batch support'):
-        simulate_batch(plant, ctrl, 0.01)
-
-
-# -- streaming metrics equal the trace metrics -----------------------------------------------
-
-def test_running_summary_equals_summarize() -> None:
-    rng = np.random.default_rng(3)
-    e, u = rng.normal(size=(4, 300)), rng.normal(size=(4, 300))
-    v = np.round(rng.normal(size=(4, 300)), 1)  # rounded: repeated codes (zero increments)
-    run = RunningSummary(4, 5e-4)
-    for k in range(300):
-        run.update(e[:, k], u[:, k], v[:, k])
-    got = run.result()
-    for i in range(4):
-        for key, value in summarize(e[i], u[i], v[i], 5e-4).items():
-            np.testing.assert_allclose(got[key][i], value, rtol=1e-12, err_msg=key)
+    batch = simulate_batch(plant, ctrl, 0.05, {'controller.gains.theta': [2.0 / 3.0, 0.5]},
+                           traces=True)
+    single = simulate(plant, {**ctrl, 'gains.theta': 0.5}, 0.05)
+    np.testing.assert_array_equal(batch.traces['voltage'][1], single.voltage)
+    assert not batch.diverged.any()
 
 
 # -- Monte Carlo -----------------------------------------------------------------------------

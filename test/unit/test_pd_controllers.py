@@ -9,7 +9,8 @@ from dz_control.controllers import MeasuredState, controller_class
 from dz_control.controllers.pd import PDDZ, PDDZGains, PDGravity, PDGravityGains, pd_law
 from dz_control.metrics import rmse
 from dz_control.reference import ReferenceSample
-from dz_control.scenario import load_scenario, simulate
+from dz_control.scenario import load_scenario
+from dz_control.simulate import simulate
 from dz_plant.config import build_plant, plant_defaults
 from dz_plant.errors import ParameterError
 from dz_plant.models import make_model

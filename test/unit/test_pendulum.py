@@ -10,7 +10,7 @@ from dz_plant.deadzone import DeadZone
 from dz_plant.errors import ParameterError
 from dz_plant.models import make_model
 from dz_plant.models.pendulum import (CartPendulum, CartPendulumParams, Furuta, FurutaParams,
-                                      PendulumModel, christoffel_coriolis)
+                                      PendulumModel)
 from dz_plant.sensors import SensorConfig
 from dz_plant.simulator import PlantSimulator
 
@@ -100,17 +100,6 @@ def test_m_dot_minus_2c_is_skew_symmetric(cls: type[PendulumModel], th: float, q
     np.testing.assert_allclose(c_tilde, -c_tilde.T, atol=1e-12)
     np.testing.assert_allclose(model.coriolis_vector(q, qd), model.coriolis(q, qd) @ qd,
                                atol=1e-12)
-
-
-def test_christoffel_helper_on_a_generic_inertia() -> None:
-    """The helper is model-free: a 3-DOF M(q) with all entries varying still gives a skew
-    M' - 2 C."""
-    rng = np.random.default_rng(1)
-    a = rng.normal(size=(3, 3, 3))
-    dm = a + np.swapaxes(a, 1, 2)   # dM/dq_i symmetric for each i
-    qd = rng.normal(size=3)
-    s = np.einsum('ikj,i->kj', dm, qd) - 2.0 * christoffel_coriolis(dm, qd)
-    np.testing.assert_allclose(s, -s.T, atol=1e-12)
 
 
 @pytest.mark.parametrize('cls', MODELS)
@@ -208,19 +197,16 @@ def test_friction_dissipates_energy(cls: type[PendulumModel]) -> None:
 
 
 class _PrintedSignMixin:
-    """A model as printed (m12 = +(...) cos th): the off-diagonal inertia negated."""
+    """A model as printed (m12 = +(...) cos th): ours with the pendulum axis mirrored.
 
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        m = super().mass_matrix(q)  # type: ignore[misc]
-        m[..., 0, 1] *= -1.0
-        m[..., 1, 0] *= -1.0
-        return m
+    ``T = diag(1, -1)`` maps our coordinates to the printed ones; ``T M(Tq) T`` negates ``m12``
+    and keeps ``G`` (odd in ``th``), so the printed dynamics are ``T f(T x, u)``.
+    """
 
-    def mass_matrix_gradient(self, q: np.ndarray) -> np.ndarray:
-        d = super().mass_matrix_gradient(q)  # type: ignore[misc]
-        d[..., 0, 1] *= -1.0   # [..., i, k, j]: every dM_12/dq_i
-        d[..., 1, 0] *= -1.0
-        return d
+    _MIRROR = np.array([1.0, -1.0, 1.0, -1.0])
+
+    def dynamics(self, t: float, x: np.ndarray, u: float, x_delayed: None = None) -> np.ndarray:
+        return self._MIRROR * super().dynamics(t, self._MIRROR * np.asarray(x), u)  # type: ignore[misc]
 
 
 class _PrintedSign(_PrintedSignMixin, CartPendulum):

@@ -20,13 +20,9 @@ IDEAL = SensorConfig(dac_min_v=-1e6, dac_max_v=1e6, dac_bits=0, encoder_counts_p
 LINEAR = PMSMParams(friction_enabled=False, cogging_enabled=False, disturbance_enabled=False)
 
 
-class _Bypass:
-    """A dead-zone stand-in that passes the voltage through as torque (1 N m/V, no band)."""
-
-    time_varying = False
-
-    def __call__(self, v: float, t: float = 0.0) -> float:
-        return v
+#: A dead-zone that passes the voltage through as torque (1 N m/V): the breakpoints are the
+#: smallest doubles, so ``1 * (v - b_p) == v`` for every representable command.
+_BYPASS = DeadZone(m_p=1.0, b_p=5e-324, m_n=1.0, b_n=-5e-324)
 
 
 def _analytic(t: np.ndarray, u: float, w0: float) -> tuple[np.ndarray, np.ndarray]:
@@ -40,7 +36,7 @@ def _analytic(t: np.ndarray, u: float, w0: float) -> tuple[np.ndarray, np.ndarra
 
 @pytest.mark.parametrize(('u', 'w0'), [(1.0, 0.0), (-2.5, 0.0), (0.3, 0.5), (0.0, -1.0)])
 def test_step_response_matches_the_analytic_solution(u: float, w0: float) -> None:
-    sim = PlantSimulator(PMSM(LINEAR), _Bypass(), dt=DT, sensors=IDEAL,  # type: ignore[arg-type]
+    sim = PlantSimulator(PMSM(LINEAR), _BYPASS, dt=DT, sensors=IDEAL,  # type: ignore[arg-type]
                          initial_state=[0.0, w0])
     n = 2000  # 1 s, about 48 time constants J/B
     states, positions = [], []
@@ -114,7 +110,7 @@ def test_dac_error_is_at_most_half_an_lsb(v: float) -> None:
 
 
 def test_simulator_applies_the_dac_output() -> None:
-    sim = PlantSimulator(PMSM(LINEAR), _Bypass(), dt=DT)  # type: ignore[arg-type]
+    sim = PlantSimulator(PMSM(LINEAR), _BYPASS, dt=DT)  # type: ignore[arg-type]
     sim.step(0.3)
     m = sim.measure()
     np.testing.assert_allclose(m.voltage, float(DAC.convert(0.3)[0]), atol=0.0)
@@ -128,7 +124,7 @@ def test_simulator_applies_the_dac_output() -> None:
 def test_encoder_quantization_and_differenced_velocity() -> None:
     sensors = SensorConfig(torque_noise_std=0.0)
     q = 2 * math.pi / 2 ** 23
-    sim = PlantSimulator(PMSM(LINEAR), _Bypass(), dt=DT, sensors=sensors)  # type: ignore[arg-type]
+    sim = PlantSimulator(PMSM(LINEAR), _BYPASS, dt=DT, sensors=sensors)  # type: ignore[arg-type]
     prev = sim.measure().position[0]
     for k in range(400):
         sim.step(0.05 * math.sin(0.05 * k))
@@ -142,7 +138,7 @@ def test_encoder_quantization_and_differenced_velocity() -> None:
 
 
 def test_differenced_velocity_is_the_mean_velocity_with_an_ideal_encoder() -> None:
-    sim = PlantSimulator(PMSM(LINEAR), _Bypass(), dt=DT, sensors=IDEAL,  # type: ignore[arg-type]
+    sim = PlantSimulator(PMSM(LINEAR), _BYPASS, dt=DT, sensors=IDEAL,  # type: ignore[arg-type]
                          initial_state=[0.0, 0.0])
     sim.step(1.0)
     sim.step(1.0)

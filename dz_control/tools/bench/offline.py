@@ -2,7 +2,7 @@
 
 * :func:`bench_single_run`: one PMSM AFRC run (``config/pmsm.yaml``, C4: AFRC + smooth
   inverse), 10 s of sim time = 20,000 samples at 2 kHz, through
-  :func:`dz_control.scenario.simulate`; figure: real-time factor = sim time / wall time.
+  :func:`dz_control.simulate.simulate`; figure: real-time factor = sim time / wall time.
 * :func:`bench_batch`: :func:`dz_control.batch.simulate_batch` of the same scenario for
   ``N`` runs with per-run variations (dead-zone estimates, inertia, Coulomb and static friction,
   each nominal +-20 % uniform); figure: run-seconds per wall second = ``N * 10 s / wall``.
@@ -25,7 +25,8 @@ import numpy as np
 from dz_control.batch import simulate_batch
 from dz_control.fileio import write_json_atomic
 from dz_control.sweep import PRESETS, Distribution, nominal_value
-from dz_control.scenario import load_scenario, simulate
+from dz_control.scenario import load_scenario
+from dz_control.simulate import simulate
 
 __all__ = ['BATCH_TARGET', 'SINGLE_RUN_TARGET', 'bench_batch', 'bench_single_run', 'main']
 

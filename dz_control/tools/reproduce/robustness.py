@@ -14,7 +14,8 @@ from numpy.typing import NDArray
 
 from dz_control.batch import simulate_batch
 from dz_control.metrics import hf_rms, jumps_per_s, max_abs, rmse
-from dz_control.scenario import load_scenario, simulate
+from dz_control.scenario import load_scenario
+from dz_control.simulate import simulate
 from dz_control.sweep import Distribution, sweep
 from dz_control.tools.reproduce.cases import ESTIMATES, Case, case_sections
 

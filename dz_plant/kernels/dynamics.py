@@ -1,0 +1,83 @@
+"""The model dispatch: one kernel ``x' = dynamics(model, t, x, u, x(t - tau))`` for every model.
+
+Models are selected by an integer id, not by passing a compiled function: from Python a
+function argument costs about 14 us per call (numba types the dispatcher each time; measured),
+against 0.2 us per array argument, and the nodes call the plant 2,000 times a second.
+
+A model written in plain Python (a plug-in, or a test's model) gets a negative id from
+:func:`python_model_id`; the kernel then calls its ``dynamics`` method back through numba's
+object mode, so every compiled loop also runs Python models, at Python's speed.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+
+from dz_plant.kernels.delay import delay_example_1_dynamics, delay_example_2_dynamics
+from dz_plant.kernels.jit import kernel
+from dz_plant.kernels.pendulum import CART, FURUTA, pendulum_dynamics
+from dz_plant.kernels.pmsm import pmsm_dynamics
+
+__all__ = ['MODEL_IDS', 'dynamics', 'dynamics_rows', 'python_model_id']
+
+#: Model name -> kernel id.
+MODEL_IDS = {'pmsm': 0, 'cart_pendulum': 1, 'furuta': 2, 'delay_example_1': 3,
+             'delay_example_2': 4}
+
+
+_PYTHON_MODELS: list[Any] = []
+
+
+def python_model_id(model: Any) -> int:
+    """The (negative) kernel id under which the kernels call ``model.dynamics`` back."""
+    for i, known in enumerate(_PYTHON_MODELS):
+        if known is model:
+            return -1 - i
+    _PYTHON_MODELS.append(model)
+    return -len(_PYTHON_MODELS)
+
+
+def _python_dynamics(model: int, t: float, x: np.ndarray, u: float, xd: np.ndarray,
+                     out: np.ndarray) -> None:
+    delayed = xd.copy() if _PYTHON_MODELS[-1 - model].delay_s > 0.0 else None
+    out[:] = _PYTHON_MODELS[-1 - model].dynamics(t, x.copy(), u, delayed)
+
+
+@kernel
+def dynamics(model: int, t: float, x: np.ndarray, u: float, xd: np.ndarray, p: np.ndarray,
+             out: np.ndarray) -> None:
+    """``out = x'`` of model ``model`` (:data:`MODEL_IDS`) at time ``t`` (s).
+
+    Args:
+        model: Kernel id.
+        t: Time (s).
+        x: State, shape ``(n_states,)``, SI units.
+        u: Actuator effort after the dead-zone (N m, N or 1).
+        xd: ``x(t - tau)`` for the delay models (ignored by the others), shape of ``x``.
+        p: The model's parameter block.
+        out: Receives ``x'``, shape of ``x``.
+    """
+    if model < 0:
+        with numba.objmode():
+            _python_dynamics(model, t, x, u, xd, out)
+    elif model == 0:
+        pmsm_dynamics(t, x, u, xd, p, out)
+    elif model == 1:
+        pendulum_dynamics(CART, x, u, p, out)
+    elif model == 2:
+        pendulum_dynamics(FURUTA, x, u, p, out)
+    elif model == 3:
+        delay_example_1_dynamics(t, x, u, xd, p, out)
+    else:
+        delay_example_2_dynamics(t, x, u, xd, p, out)
+
+
+@kernel
+def dynamics_rows(model: int, t: float, x: np.ndarray, u: np.ndarray, xd: np.ndarray,
+                  p: np.ndarray, out: np.ndarray) -> None:
+    """:func:`dynamics` for each row of ``x`` (shape ``(N, n_states)``), ``u`` of shape ``(N,)``,
+    ``xd`` like ``x``; the batch form of the model interface."""
+    for i in range(x.shape[0]):
+        dynamics(model, t, x[i], u[i], xd[i], p, out[i])

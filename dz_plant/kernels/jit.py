@@ -1,0 +1,77 @@
+"""The one way kernels are compiled: numba ``njit`` with an on-disk cache keyed to the source.
+
+Every equation of the package (models, dead-zone, sensors, integrator, inverses, controllers,
+the closed loop) is a scalar ``@kernel`` function: compiled once, called from the nodes per
+sample, looped over samples by the offline loop and over runs by the batch engine.
+
+Why these options:
+
+* ``cache=True``: a cold compile of a node's entry points takes seconds (measured on this
+  2-core machine: about 2 s); from the cache a process is ready in well under a second.
+* The cache directory is keyed to the package version *and* a hash of every kernel source file.
+  numba checks only the timestamp of a function's own file, so a cached loop would otherwise
+  keep inlining the old code of a kernel changed in another file.
+* ``error_model='numpy'``: a division by zero gives inf/nan as NumPy does, instead of raising
+  from inside a compiled loop (the callers check results and report named errors).
+* ``fastmath`` stays off: results must not depend on reassociation (the kernels reproduce the
+  NumPy implementation they replaced, operation for operation).
+
+Set ``DZ_SERVO_NUMBA_CACHE`` to choose the cache's parent directory (default
+``~/.cache/dz_servo/numba``); ``NUMBA_CACHE_DIR``, when set, wins as numba documents.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import warnings
+from collections.abc import Callable
+from importlib import metadata
+from pathlib import Path
+from typing import Any, TypeVar
+
+__all__ = ['CACHE_DIR', 'kernel']
+
+_PACKAGE_ROOT = Path(__file__).resolve().parents[2]
+F = TypeVar('F', bound=Callable[..., Any])
+
+
+def _version() -> str:
+    try:
+        return metadata.version('dz_servo')
+    except metadata.PackageNotFoundError:
+        return 'source'
+
+
+def _sources_digest() -> str:
+    h = hashlib.sha256()
+    for pkg in ('dz_plant', 'dz_control'):
+        for path in sorted((_PACKAGE_ROOT / pkg).rglob('kernels/*.py')):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _cache_dir() -> str:
+    if os.environ.get('NUMBA_CACHE_DIR'):
+        return os.environ['NUMBA_CACHE_DIR']
+    parent = os.environ.get('DZ_SERVO_NUMBA_CACHE',
+                            str(Path.home() / '.cache' / 'dz_servo' / 'numba'))
+    return str(Path(parent) / f'{_version()}-{_sources_digest()}')
+
+
+#: Where the compiled kernels are cached.
+CACHE_DIR = _cache_dir()
+os.environ['NUMBA_CACHE_DIR'] = CACHE_DIR
+
+import numba  # noqa: E402 - NUMBA_CACHE_DIR must be set before numba reads its configuration
+
+numba.config.CACHE_DIR = CACHE_DIR
+# A plant model written in Python runs through object mode inside the kernels (by design, see
+# dz_plant.kernels.dynamics); numba warns that such code keeps the GIL, which is expected there.
+warnings.filterwarnings('ignore', message="Code running in object mode won't allow parallel",
+                        category=numba.NumbaWarning)
+
+
+def kernel(fn: F) -> F:
+    """Compile ``fn`` as a cached, GIL-free numba kernel (see the module docstring)."""
+    return numba.njit(cache=True, nogil=True, error_model='numpy')(fn)
