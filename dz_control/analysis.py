@@ -234,20 +234,6 @@ def _period_ns(stamps: NDArray[np.int64]) -> int:
     return int(np.median(d)) if d.size else 0
 
 
-def _zoh_rmse(stamps: NDArray[np.int64], e: NDArray[np.float64], period_ns: int) -> float:
-    """Eq. 27 with each sample held until the next one (the last for one period)."""
-    ok = np.isfinite(e)
-    stamps, e = stamps[ok], e[ok]
-    if e.size == 0 or period_ns <= 0:
-        return metrics.rmse(e)
-    hold = np.append(np.diff(stamps), period_ns).astype(float)
-    hold = np.where(hold > 0, hold, 0.0)
-    total = float(hold.sum())
-    if total <= 0:
-        return metrics.rmse(e)
-    return float(np.sqrt(np.sum(e * e * hold) / total))
-
-
 def _percentile(x: NDArray[np.float64], q: float) -> float:
     return float(np.percentile(x, q)) if x.size else math.nan
 
@@ -279,8 +265,8 @@ def compute_metrics(run: RunData, *,
     error = run.signal('error')
     u = run.signal('effort_desired')
     finite_e = error[np.isfinite(error)]
-    tracking = _zoh_rmse(run.analysis_stamp, error, period_ns) if error.size else math.nan
-    control = _zoh_rmse(run.analysis_stamp, u, period_ns) if u.size else math.nan
+    tracking = metrics.held_rmse(run.analysis_stamp, error, period_ns) if error.size else math.nan
+    control = metrics.held_rmse(run.analysis_stamp, u, period_ns) if u.size else math.nan
 
     # The command series in stamp order; a stamp answered twice counts once (the last).
     order = np.argsort(run.command_stamp, kind='stable')

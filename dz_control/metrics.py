@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ['HF_WINDOW_S', 'JUMP_V', 'chattering_index', 'hf_rms', 'jumps_per_s',
+__all__ = ['HF_WINDOW_S', 'JUMP_V', 'chattering_index', 'held_rmse', 'hf_rms', 'jumps_per_s',
            'max_abs', 'rmse', 'sign_changes_per_s', 'summarize', 'total_variation']
 
 #: Command jumps: |dV| above this (V) per sample. A third of the non-smooth inverse's jump
@@ -130,3 +130,26 @@ def summarize(error: ArrayLike, effort: ArrayLike, voltage: ArrayLike,
         'tv_command': total_variation(voltage),
         'chattering': chattering_index(voltage, dt),
     }
+
+
+def held_rmse(stamps: ArrayLike, e: ArrayLike, period_ns: int) -> float:
+    """Eq. 27 on irregular stamps: each sample held until the next one (the last for one
+    period); non-finite samples are left out. On a uniform grid it is :func:`rmse`.
+
+    Args:
+        stamps: Sample stamps (ns), shape ``(N,)``, increasing.
+        e: Samples, shape ``(N,)``.
+        period_ns: Nominal sample period (ns), the hold of the last sample.
+    """
+    stamps = np.asarray(stamps, dtype=np.int64)
+    e = np.asarray(e, dtype=float)
+    ok = np.isfinite(e)
+    stamps, e = stamps[ok], e[ok]
+    if e.size == 0 or period_ns <= 0:
+        return rmse(e)
+    hold = np.append(np.diff(stamps), period_ns).astype(float)
+    hold = np.where(hold > 0, hold, 0.0)
+    total = float(hold.sum())
+    if total <= 0:
+        return rmse(e)
+    return float(np.sqrt(np.sum(e * e * hold) / total))

@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 from rosbags.highlevel import AnyReader
 
 from dz_control import metrics
-from dz_control.analysis import _zoh_rmse, aligned_columns, compute_metrics, load_run
+from dz_control.analysis import aligned_columns, compute_metrics, load_run
+from dz_control.metrics import held_rmse
 from dz_control.tools.analyze import format_table, main
 
 from .synthetic_run import LATENCY_NS, PERIOD_NS, RATE_HZ, write_run
@@ -114,9 +115,9 @@ def test_saturation_limits_come_from_embedded_plant_parameters(gappy):
 def test_zoh_rmse_equals_eq27_on_a_uniform_grid_and_scales(values, c):
     e = np.asarray(values)
     stamps = np.arange(e.size, dtype=np.int64) * PERIOD_NS
-    np.testing.assert_allclose(_zoh_rmse(stamps, e, PERIOD_NS), metrics.rmse(e),
+    np.testing.assert_allclose(held_rmse(stamps, e, PERIOD_NS), metrics.rmse(e),
                                rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(_zoh_rmse(stamps, c * e, PERIOD_NS),
+    np.testing.assert_allclose(held_rmse(stamps, c * e, PERIOD_NS),
                                abs(c) * metrics.rmse(e), rtol=1e-9, atol=1e-9)
 
 
