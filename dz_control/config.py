@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 
 from dz_control.controllers import CONTROLLER_NAMES, Controller, MeasuredState, controller_class
+from dz_control.kernels.control import CONTROLLER_IDS, CS_SIZE, STATUS_LAYOUT, control_step
+from dz_control.kernels.pack import new_output, pack_control, signal_names
 from dz_control.inverse import INVERSE_KINDS, DeadZoneEstimate, apply_inverse
 from dz_control.reference import MultiSine, ReferenceSample, SetPoint, make_reference
 from dz_plant.config import ParamSpec, resolve
@@ -162,7 +164,8 @@ class ControlOutput:
     Attributes:
         voltage: Command to the amplifier after the inverse (V).
         effort: Desired effort before the inverse, ``u`` (N m or N).
-        reference: The reference sample used.
+        reference: The reference sample used (its ``acceleration`` is not reported by the
+            compiled laws: NaN).
         error: Tracking error of the regulated joint, ``x - x_d``.
         signals: Controller internals for analysis (estimates...).
     """
@@ -176,6 +179,11 @@ class ControlOutput:
 
 class ControlLaw:
     """Controller + inverse dead-zone + reference: measured state in, voltage out.
+
+    A built-in controller runs as one kernel call per sample
+    (:func:`dz_control.kernels.control.control_step` on :attr:`cc`, :attr:`cs`, :attr:`out`;
+    the adaptive estimates are shared with the controller object); a controller written in
+    Python (a plug-in) runs its own ``step``, with the same reference and inverse kernels.
 
     Args:
         controller: The control law computing the desired effort.
@@ -193,10 +201,50 @@ class ControlLaw:
                 f'inverse must be one of {", ".join(INVERSE_KINDS)}; got {inverse!r}')
         self.controller = controller
         self.inverse = inverse
-        self.estimate = estimate
-        self.k_dz = float(k_dz)
+        self._estimate = estimate
+        self._k_dz = float(k_dz)
         self.reference = reference
         self.regulated_joint = int(regulated_joint)
+        #: True when the controller has a kernel (every built-in one).
+        self.compiled = controller.name in CONTROLLER_IDS and type(controller) is controller_class(
+            controller.name)
+        self._names: tuple[str, ...] = ()
+        if self.compiled:
+            self._pack()
+            self.cs = getattr(controller, 'state', np.zeros(CS_SIZE))
+            self.out = new_output(self.cc)
+            self._names = signal_names(controller)
+
+    def _pack(self) -> None:
+        self.cc, _ = pack_control(self)
+
+    @property
+    def estimate(self) -> DeadZoneEstimate:
+        """The inverse's dead-zone estimates; assigning takes effect from the next sample."""
+        return self._estimate
+
+    @estimate.setter
+    def estimate(self, estimate: DeadZoneEstimate) -> None:
+        self._estimate = estimate
+        if self.compiled:
+            self._pack()
+
+    @property
+    def k_dz(self) -> float:
+        """The smooth inverse's shape gain (1/(N m))."""
+        return self._k_dz
+
+    @k_dz.setter
+    def k_dz(self, value: float) -> None:
+        self._k_dz = float(value)
+        if self.compiled:
+            self._pack()
+
+    def set_gains(self, gains: Any) -> None:
+        """Replace the controller's gains at run time (validated; estimates kept)."""
+        self.controller.set_params(gains)
+        if self.compiled:
+            self._pack()
 
     def reset(self) -> None:
         """Reset the controller's internal state."""
@@ -212,14 +260,29 @@ class ControlLaw:
             velocity: Measured joint velocities.
             dt: Sample period (s).
         """
-        ref = self.reference.sample(t)
-        state = MeasuredState(t, np.asarray(position, dtype=float),
-                              np.asarray(velocity, dtype=float))
-        u = float(self.controller.step(state, ref, dt))
-        v = float(apply_inverse(self.inverse, u, self.estimate, self.k_dz))
-        error = float(state.position[self.regulated_joint] - ref.position)
-        return ControlOutput(voltage=v, effort=u, reference=ref, error=error,
-                             signals=self.controller.signals())
+        position = np.asarray(position, dtype=float)
+        velocity = np.asarray(velocity, dtype=float)
+        if not self.compiled:
+            ref = self.reference.sample(t)
+            u = float(self.controller.step(MeasuredState(t, position, velocity), ref, dt))
+            v = float(apply_inverse(self.inverse, u, self._estimate, self._k_dz))
+            error = float(position[self.regulated_joint] - ref.position)
+            return ControlOutput(voltage=v, effort=u, reference=ref, error=error,
+                                 signals=self.controller.signals())
+        if control_step(self.cc, self.cs, float(t), position, velocity, float(dt),
+                        self.out) & STATUS_LAYOUT:
+            raise ParameterError(f'controller {self.controller.name}: the measurement has '
+                                 f'{len(position)} positions, fewer than the law reads')
+        o = self.out.tolist()
+        return ControlOutput(voltage=o[0], effort=o[1],
+                             reference=ReferenceSample(o[2], o[3], math.nan), error=o[4],
+                             signals=dict(zip(self._names, o[5:])))
+
+    def signals(self) -> dict[str, float]:
+        """The controller's signals of the last sample."""
+        if not self.compiled:
+            return self.controller.signals()
+        return dict(zip(self._names, self.out[5:].tolist()))
 
 
 def _section(resolved: Mapping[str, Any], prefix: str) -> dict[str, Any]:

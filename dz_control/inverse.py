@@ -13,16 +13,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from dz_control.kernels import inverse as _k
+from dz_control.kernels.inverse import INVERSE_IDS
 from dz_plant.errors import ParameterError
 
 __all__ = ['INVERSE_KINDS', 'DeadZoneEstimate', 'apply_inverse', 'nonsmooth_inverse',
            'smooth_inverse']
 
 #: Valid values of the controller's ``inverse`` parameter.
-INVERSE_KINDS = ('none', 'nonsmooth', 'smooth')
+INVERSE_KINDS = tuple(INVERSE_IDS)
 
 
 @dataclass(frozen=True)
@@ -47,23 +50,22 @@ class DeadZoneEstimate:
 
 def nonsmooth_inverse(u: ArrayLike, m_p: float, b_p: float, m_n: float,
                       b_n: float) -> NDArray[np.float64]:
-    """``NSI(u) = u/m_p + b_p`` (u > 0), ``0`` (u = 0), ``u/m_n + b_n`` (u < 0); volts."""
-    u = np.asarray(u, dtype=float)
-    return np.where(u > 0.0, u / m_p + b_p, np.where(u < 0.0, u / m_n + b_n, 0.0))
+    """``NSI(u) = u/m_p + b_p`` (u > 0), ``0`` (u = 0), ``u/m_n + b_n`` (u < 0); volts
+    (the kernel :func:`dz_control.kernels.inverse.nonsmooth_inverse`, broadcast)."""
+    return _nonsmooth(u, m_p, b_p, m_n, b_n)
 
 
 def smooth_inverse(u: ArrayLike, m_p: float, b_p: float, m_n: float, b_n: float,
                    k_dz: float) -> NDArray[np.float64]:
-    """``SI(u) = (2 b_p/pi) atan(k_dz u) + u/m_p`` (u >= 0), ``(2|b_n|/pi) atan(k_dz u) + u/m_n``.
+    """``SI(u) = (2 b_p/pi) atan(k_dz u) + u/m_p`` (u >= 0), ``(2|b_n|/pi) atan(k_dz u) + u/m_n``
+    (the kernel :func:`dz_control.kernels.inverse.smooth_inverse`, broadcast).
 
     Args:
         u: Desired effort (N m).
         m_p, b_p, m_n, b_n: Dead-zone estimates.
         k_dz: Shape gain (1/(N m)), > 0; larger is closer to the non-smooth inverse.
     """
-    u = np.asarray(u, dtype=float)
-    shaped = (2.0 / np.pi) * np.arctan(k_dz * u)
-    return np.where(u >= 0.0, b_p * shaped + u / m_p, abs(b_n) * shaped + u / m_n)
+    return _smooth(u, m_p, b_p, m_n, b_n, k_dz)
 
 
 def apply_inverse(kind: str, u: ArrayLike, estimate: DeadZoneEstimate,
@@ -76,11 +78,24 @@ def apply_inverse(kind: str, u: ArrayLike, estimate: DeadZoneEstimate,
     ``u`` in N m unscaled as volts would give C1 a 37x larger loop gain than C2-C4, so the
     comparison would no longer isolate the compensation. This is our reading; it is tested.
     """
+    if kind not in INVERSE_IDS:
+        raise ParameterError(f'inverse must be one of {", ".join(INVERSE_KINDS)}; got {kind!r}')
     e = estimate
-    if kind == 'none':
-        return nonsmooth_inverse(u, e.m_p, 0.0, e.m_n, 0.0)
-    if kind == 'nonsmooth':
-        return nonsmooth_inverse(u, e.m_p, e.b_p, e.m_n, e.b_n)
-    if kind == 'smooth':
-        return smooth_inverse(u, e.m_p, e.b_p, e.m_n, e.b_n, k_dz)
-    raise ParameterError(f'inverse must be one of {", ".join(INVERSE_KINDS)}; got {kind!r}')
+    return _apply(INVERSE_IDS[kind], u, e.m_p, e.b_p, e.m_n, e.b_n, k_dz)
+
+
+@numba.vectorize(['float64(float64, float64, float64, float64, float64)'], cache=True)
+def _nonsmooth(u: float, m_p: float, b_p: float, m_n: float, b_n: float) -> float:
+    return _k.nonsmooth_inverse(u, m_p, b_p, m_n, b_n)
+
+
+@numba.vectorize(['float64(float64, float64, float64, float64, float64, float64)'], cache=True)
+def _smooth(u: float, m_p: float, b_p: float, m_n: float, b_n: float, k_dz: float) -> float:
+    return _k.smooth_inverse(u, m_p, b_p, m_n, b_n, k_dz)
+
+
+@numba.vectorize(['float64(int64, float64, float64, float64, float64, float64, float64)'],
+                 cache=True)
+def _apply(kind: int, u: float, m_p: float, b_p: float, m_n: float, b_n: float,
+           k_dz: float) -> float:
+    return _k.apply_inverse(kind, u, m_p, b_p, m_n, b_n, k_dz)

@@ -9,9 +9,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+from numpy.typing import NDArray
+
+from dz_control.kernels.reference import MULTISINE, SETPOINT, reference_sample
 from dz_plant.errors import ParameterError
 
-__all__ = ['MultiSine', 'ReferenceSample', 'SetPoint', 'make_reference']
+__all__ = ['MultiSine', 'ReferenceSample', 'SetPoint', 'make_reference', 'reference_block']
 
 
 @dataclass(frozen=True)
@@ -50,14 +54,9 @@ class MultiSine:
                 raise ParameterError(f'reference.{name} must be finite')
 
     def sample(self, t: float) -> ReferenceSample:
-        """``x_d(t)``, ``x_d'(t)``, ``x_d''(t)``."""
-        p, v, a = self.offset, 0.0, 0.0
-        for amp, w, phi in zip(self.amplitudes, self.frequencies, self.phases):
-            s, c = math.sin(w * t + phi), math.cos(w * t + phi)
-            p += amp * s
-            v += amp * w * c
-            a -= amp * w * w * s
-        return ReferenceSample(p, v, a)
+        """``x_d(t)``, ``x_d'(t)``, ``x_d''(t)`` (the kernel
+        :func:`dz_control.kernels.reference.reference_sample`)."""
+        return ReferenceSample(*reference_sample(reference_block(self), float(t)))
 
 
 @dataclass(frozen=True)
@@ -68,8 +67,18 @@ class SetPoint:
     amplitudes: tuple[float, ...] = field(default=())
 
     def sample(self, t: float) -> ReferenceSample:
-        """The set point, with zero derivatives."""
-        return ReferenceSample(self.offset, 0.0, 0.0)
+        """The set point, with zero derivatives (the kernel
+        :func:`dz_control.kernels.reference.reference_sample`)."""
+        return ReferenceSample(*reference_sample(reference_block(self), float(t)))
+
+
+def reference_block(reference: MultiSine | SetPoint) -> NDArray[np.float64]:
+    """The reference kernel's block ``[kind, offset, n, a.., w.., phi..]``."""
+    if isinstance(reference, MultiSine):
+        return np.array([MULTISINE, reference.offset, len(reference.amplitudes),
+                         *reference.amplitudes, *reference.frequencies, *reference.phases],
+                        dtype=float)
+    return np.array([SETPOINT, reference.offset, 0.0])
 
 
 def make_reference(kind: str, offset: float, amplitudes: list[float] | tuple[float, ...] = (),

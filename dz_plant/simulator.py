@@ -9,6 +9,7 @@ No ROS here: the node, the offline closed loop and the batch engine all drive th
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -191,7 +192,8 @@ class PlantSimulator:
             RuntimeError: when the delay history no longer holds a sample it needs (a substep
                 shorter than the ring was sized for: a defect, not a user error).
         """
-        if not np.isfinite(command_v):
+        command_v = float(command_v)
+        if not math.isfinite(command_v):
             raise ValueError(f'command must be finite, got {command_v!r}')
-        if _k.plant_step(self.c, self.s, self.buf, float(command_v), bool(enabled)):
+        if _k.plant_step(self.c, self.s, self.buf, command_v, bool(enabled)):
             raise RuntimeError('plant kernel: the delay history does not hold x(t - tau)')

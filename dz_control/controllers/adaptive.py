@@ -53,17 +53,16 @@ from numpy.typing import ArrayLike, NDArray
 from dz_control.controllers.base import Controller, MeasuredState
 from dz_control.reference import ReferenceSample
 from dz_plant.errors import ParameterError
+from dz_control.kernels import adaptive as _k
+from dz_control.kernels.adaptive import AS_LAMBDA, AS_SIZE, AS_THETA, FUZZY_N, FUZZY_SCALE, FUZZY_WIDTH
+from dz_control.kernels.pack import adaptive_block
 from dz_plant.models.base import validate_params
 
 __all__ = ['AFRC', 'ARC', 'AdaptiveRobust', 'AdaptiveRobustGains', 'FUZZY_CENTERS',
            'FUZZY_SCALE', 'FUZZY_WIDTH', 'fuzzy_basis', 'project']
 
 #: Membership centres ``i - 4``, ``i = 1..7`` (eq. 45), in units of ``FUZZY_SCALE z``.
-FUZZY_CENTERS: NDArray[np.float64] = np.arange(1, 8, dtype=float) - 4.0
-#: Input scale ``g = 0.1`` of eq. 45 (so the centres sit at ``z = -30, -20, ..., 30``).
-FUZZY_SCALE = 0.1
-#: Width ``h = 0.4247`` of eq. 45.
-FUZZY_WIDTH = 0.4247
+FUZZY_CENTERS: NDArray[np.float64] = np.arange(1, FUZZY_N + 1, dtype=float) - 4.0
 
 
 def _pos(default: float, doc: str, exclusive: bool = True) -> Any:
@@ -121,39 +120,38 @@ class AdaptiveRobustGains:
 def fuzzy_basis(z: ArrayLike) -> NDArray[np.float64]:
     """Normalized fuzzy basis ``xi(z)`` of eq. 45 (7 Gaussian memberships), sums to 1.
 
-    ``mu_i(z) = exp(-(0.1 z - (i - 4))^2 / (2 * 0.4247^2))``; ``xi_i = mu_i / sum_j mu_j``. The
-    normalization is done in the log domain so that a large ``|z|`` (all ``mu_i`` underflow)
-    still gives the nearest outer rule instead of ``0/0``.
+    ``mu_i(z) = exp(-(0.1 z - (i - 4))^2 / (2 * 0.4247^2))``; ``xi_i = mu_i / sum_j mu_j``,
+    normalized in the log domain so that a large ``|z|`` (all ``mu_i`` underflow) still gives
+    the nearest outer rule instead of ``0/0`` (the kernel
+    :func:`dz_control.kernels.adaptive.fuzzy_basis`).
 
     Args:
-        z: Sliding variable, shape ``(...)`` (a scalar for one run, ``(N,)`` for a batch).
+        z: Sliding variable, shape ``(...)``.
 
     Returns:
         ``xi``, shape ``(..., 7)``.
     """
-    log_mu = -(FUZZY_SCALE * np.asarray(z, dtype=float)[..., None] - FUZZY_CENTERS) ** 2 / (
-        2.0 * FUZZY_WIDTH ** 2)
-    w = np.exp(log_mu - log_mu.max(axis=-1, keepdims=True))
-    return w / w.sum(axis=-1, keepdims=True)
+    z = np.asarray(z, dtype=float)
+    out = np.empty((z.size, FUZZY_N))
+    for i, value in enumerate(z.ravel()):
+        _k.fuzzy_basis(float(value), out[i])
+    return out.reshape(z.shape + (FUZZY_N,))
 
 
 def project(theta: ArrayLike, update: ArrayLike, lo: ArrayLike,
             hi: ArrayLike) -> NDArray[np.float64]:
-    """Discontinuous projection ``Proj_theta(update)`` of eq. 13, componentwise.
-
-    Returns 0 for a component at (or beyond) its upper bound whose update is positive, or at its
-    lower bound whose update is negative, and the update otherwise.
-    """
-    theta = np.asarray(theta, dtype=float)
-    update = np.asarray(update, dtype=float)
-    outward = ((theta >= hi) & (update > 0.0)) | ((theta <= lo) & (update < 0.0))
-    return np.where(outward, 0.0, update)
+    """Discontinuous projection ``Proj_theta(update)`` of eq. 13, componentwise (the kernel
+    :func:`dz_control.kernels.adaptive.project`): 0 for a component at (or beyond) its upper
+    bound whose update is positive, or at its lower bound whose update is negative."""
+    return np.vectorize(_k.project, otypes=[float])(theta, update, lo, hi)
 
 
 class AdaptiveRobust(Controller):
     """ARC/AFRC of paper 002; ``fuzzy`` selects the fuzzy term ``u_f`` (see module docstring).
 
-    The tracked joint is the model's actuated joint (joint 0 without a model): the PMSM has one.
+    The law is the kernel :func:`dz_control.kernels.adaptive.adaptive_step`; the estimates live
+    in :attr:`state` (the kernel's state block), which a :class:`~dz_control.config.ControlLaw`
+    shares. The tracked joint is the model's actuated joint (joint 0 without a model).
     """
 
     name: ClassVar[str] = 'afrc'
@@ -161,112 +159,68 @@ class AdaptiveRobust(Controller):
     fuzzy: ClassVar[bool] = True
     params: AdaptiveRobustGains
 
-    def reset(self) -> None:
-        """Estimates back to ``theta_0`` and ``lambda_0``.
+    def __init__(self, params: Any | None = None, model: Any | None = None) -> None:
+        #: The kernel's state block: ``theta_hat`` (3), ``lambda_hat``, work area.
+        self.state = np.zeros(AS_SIZE)
+        self._sig = np.zeros(len(_k.SIGNALS))
+        self._stepped = False
+        super().__init__(params, model)
 
-        For one run the estimates are ``(3,)`` and a float; in a batch (:mod:`dz_control.batch`)
-        they become ``(N, 3)`` and ``(N,)`` at the first step, by broadcasting against the state.
-        """
-        self.theta_hat = np.array(self.params.theta_0, dtype=float)
-        lam = np.array(self.params.lambda_0, dtype=float)
-        self.lambda_hat = float(lam) if lam.ndim == 0 else lam
-        self._signals: dict[str, Any] = {}
+    @property
+    def joint(self) -> int:
+        """The tracked joint."""
+        return self.model.actuated_joint if self.model is not None else 0
+
+    @property
+    def gains_block(self) -> NDArray[np.float64]:
+        """The kernel's gains block of :attr:`params`."""
+        return self._g
+
+    @property
+    def theta_hat(self) -> NDArray[np.float64]:
+        """Estimates ``[J, B, T_d]`` (a view into :attr:`state`)."""
+        return self.state[AS_THETA:AS_THETA + 3]
+
+    @theta_hat.setter
+    def theta_hat(self, value: ArrayLike) -> None:
+        self.state[AS_THETA:AS_THETA + 3] = value
+
+    @property
+    def lambda_hat(self) -> float:
+        """Fuzzy estimate ``lambda_hat``."""
+        return float(self.state[AS_LAMBDA])
+
+    @lambda_hat.setter
+    def lambda_hat(self, value: float) -> None:
+        self.state[AS_LAMBDA] = value
+
+    def reset(self) -> None:
+        """Estimates back to ``theta_0`` and ``lambda_0``."""
+        self._g = adaptive_block(self.params, self.joint, self.fuzzy)
+        _k.adaptive_reset(self._g, self.state)
+        self._stepped = False
 
     def set_params(self, params: Any) -> None:
         """Replace the gains, keeping the estimates (clipped into the new bounds)."""
         validate_params(params, prefix='gains')
         self.params = params
+        self._g = adaptive_block(params, self.joint, self.fuzzy)
         self.theta_hat = np.clip(self.theta_hat, params.theta_min, params.theta_max)
 
-    def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> Any:
-        """Effort ``u`` (N m) for one sample of period ``dt`` (s), then adapt the estimates.
+    def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> float:
+        """Effort ``u`` (N m) for one sample of period ``dt`` (s), then adapt the estimates."""
+        joint = self.joint
+        u = _k.adaptive_step(self._g, self.state, float(state.position[joint]),
+                             float(state.velocity[joint]), ref.position, ref.velocity,
+                             ref.acceleration, float(dt), self._sig)
+        self._stepped = True
+        return float(u)
 
-        Batch-capable: with ``state.position`` and ``state.velocity`` of shape
-        ``(N, n_joints)`` the law runs for ``N`` runs at once and returns ``u`` of shape
-        ``(N,)``; every scalar gain may then be an array of shape ``(N,)`` (one value per run).
-        One run (shape ``(n_joints,)``) returns a float, as before. Both use the same
-        operations row by row (``np.vecdot`` is the 1-D ``dot``/``norm`` per row), so a batch
-        row reproduces the single run bit for bit.
-        """
-        p = self.params
-        joint = self.model.actuated_joint if self.model is not None else 0
-        position = np.asarray(state.position, dtype=float)
-        batch = position.ndim > 1
-        x1 = position[..., joint]
-        x2 = np.asarray(state.velocity, dtype=float)[..., joint]
-        if not batch:
-            # Python floats keep the one-run path (2 kHz in the node) cheap.
-            x1, x2 = float(x1), float(x2)
-        e = x1 - ref.position
-        de = x2 - ref.velocity
-        z = de + p.k_z * e
-        x2eq = ref.velocity - p.k_z * e
-        dx2eq = ref.acceleration - p.k_z * de
-        phi = np.stack(np.broadcast_arrays(-dx2eq, -x2, 1.0), -1) if batch else np.array([-dx2eq, -x2, 1.0])
-
-        u_a = -p.k_a * z - (np.vecdot(self.theta_hat, phi) if batch
-                            else float(self.theta_hat @ phi))
-
-        xi = fuzzy_basis(z)
-        xi_norm = np.sqrt(np.vecdot(xi, xi)) if batch else float(np.linalg.norm(xi))
-        psi_f = xi_norm ** 2 / (4.0 * p.beta_f ** 2)
-        if self.fuzzy:
-            u_f = -self.lambda_hat * psi_f * z
-        else:
-            u_f = np.zeros(np.shape(z)) if batch else 0.0
-
-        theta_span = _norm(np.subtract(p.theta_max, p.theta_min))
-        m_d = xi_norm * (np.sqrt if batch else math.sqrt)(1.0 + x1 * x1 + x2eq * x2eq) + 1.0
-        phi_norm = np.sqrt(np.vecdot(phi, phi)) if batch else float(np.linalg.norm(phi))
-        h_r = theta_span * phi_norm + p.b_d * m_d
-        k_r = h_r * h_r / (4.0 * p.eps)
-        limit = p.robust_gain_limit
-        if not isinstance(limit, (int, float)) or limit > 0.0:
-            k_r = np.where(np.greater(limit, 0.0), np.minimum(k_r, limit), k_r)
-        u_r = -k_r * z
-
-        u = u_a + u_f + u_r
-        limit = p.effort_limit
-        if not isinstance(limit, (int, float)) or limit > 0.0:
-            u = np.where(np.greater(limit, 0.0), np.clip(u, -limit, limit), u)
-
-        shape = np.shape(z)
-
-        def out(v: Any) -> Any:
-            # A float per signal for one run; an (N,) array each in a batch.
-            return np.broadcast_to(v, shape) if batch else float(v)
-
-        self._signals = {
-            'theta_hat_1': out(self.theta_hat[..., 0]),
-            'theta_hat_2': out(self.theta_hat[..., 1]),
-            'theta_hat_3': out(self.theta_hat[..., 2]), 'lambda_hat': out(self.lambda_hat),
-            'z': out(z), 'u_a': out(u_a), 'u_f': out(u_f), 'u_r': out(u_r),
-        }
-
-        # Explicit Euler over the sample period, after the control used the current estimates.
-        lo, hi = p.theta_min, p.theta_max
-        z_col = z[..., None] if batch else z
-        update = project(self.theta_hat, np.asarray(p.gamma) * phi * z_col, lo, hi)
-        self.theta_hat = np.clip(self.theta_hat + dt * update, lo, hi)
-        if self.fuzzy:
-            self.lambda_hat = self.lambda_hat + dt * p.k_f * (
-                psi_f * z * z - p.gamma_f * (self.lambda_hat - p.lambda_0))
-            if not batch:
-                self.lambda_hat = float(self.lambda_hat)
-        return np.asarray(u, dtype=float) if batch else float(u)
-
-    def signals(self) -> dict[str, Any]:
+    def signals(self) -> dict[str, float]:
         """``theta_hat_1..3``, ``lambda_hat``, ``z``, ``u_a``, ``u_f``, ``u_r`` of the last step."""
-        return dict(self._signals)
-
-
-def _norm(a: ArrayLike) -> Any:
-    """Euclidean norm over the last axis; ``np.vecdot`` is the 1-D ``dot`` per row, so a batch
-    row equals the one-run ``np.linalg.norm`` exactly."""
-    a = np.asarray(a, dtype=float)
-    if a.ndim == 1:
-        return float(np.linalg.norm(a))
-    return np.sqrt(np.vecdot(a, a))
+        if not self._stepped:
+            return {}
+        return dict(zip(_k.SIGNALS, self._sig.tolist()))
 
 
 class AFRC(AdaptiveRobust):

@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 
 from dz_control.controllers.base import Controller, MeasuredState
 from dz_control.reference import ReferenceSample
+from dz_control.kernels import backstepping as _k
 from dz_plant.errors import ParameterError
 from dz_plant.models.base import PlantModel, validate_params
 
@@ -71,19 +72,15 @@ class BacksteppingGains:
 
 
 def exponents(n: int, theta: float) -> NDArray[np.float64]:
-    """Powers ``eps_{i+1}/eps_i``, ``i = 1..n``, for ``eps_i = 1 + (i - 1) theta``."""
-    eps = 1.0 + theta * np.arange(n + 1, dtype=float)
-    return eps[1:] / eps[:-1]
-
-
-def _odd_power(z: float, r: float) -> float:
-    # Real power for a ratio of odd integers: the odd extension of |z|^r.
-    return math.copysign(abs(z) ** r, z)
+    """Powers ``eps_{i+1}/eps_i``, ``i = 1..n``, for ``eps_i = 1 + (i - 1) theta`` (the kernel
+    :func:`dz_control.kernels.backstepping.exponent`)."""
+    return np.array([_k.exponent(i, float(theta)) for i in range(n)])
 
 
 def backstepping_law(x: NDArray[np.float64], x_d: float, g: tuple[float, ...],
                      theta: float) -> tuple[float, NDArray[np.float64]]:
-    """Virtual controls of eq. 6 and the actual control ``alpha_n``.
+    """Virtual controls of eq. 6 and the actual control ``alpha_n`` (the kernel
+    :func:`dz_control.kernels.backstepping.backstepping_law`).
 
     Args:
         x: Measured states ``x_1 .. x_n`` (dimensionless), shape ``(n,)``.
@@ -94,14 +91,10 @@ def backstepping_law(x: NDArray[np.float64], x_d: float, g: tuple[float, ...],
     Returns:
         ``alpha_n`` (the desired dead-zone output) and ``zeta_1 .. zeta_n``.
     """
-    n = len(g)
-    powers = exponents(n, theta)
-    zeta = np.empty(n)
-    alpha = 0.0
-    for i in range(n):
-        zeta[i] = (x[0] - x_d) if i == 0 else (x[i] - alpha)
-        alpha = -g[i] * _odd_power(float(zeta[i]), float(powers[i]))
-    return alpha, zeta
+    zeta = np.empty(len(g))
+    alpha = _k.backstepping_law(np.asarray(x, dtype=float), float(x_d),
+                                np.asarray(g, dtype=float), float(theta), zeta)
+    return float(alpha), zeta
 
 
 class Backstepping(Controller):
@@ -139,7 +132,8 @@ class Backstepping(Controller):
             raise ValueError(
                 f'backstepping of order {n} needs {n} measured states, got {len(state.position)}')
         self._alpha, self._zeta = backstepping_law(
-            state.position[:n], ref.position, self.params.g, self.params.theta)
+            np.asarray(state.position[:n], dtype=float), ref.position, self.params.g,
+            self.params.theta)
         return self._alpha
 
     def signals(self) -> dict[str, float]:

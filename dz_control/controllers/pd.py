@@ -28,9 +28,12 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from dz_control.controllers.base import Controller, MeasuredState
 from dz_control.reference import ReferenceSample
+from dz_control.kernels import pd as _k
+from dz_control.kernels.pack import pd_block
 from dz_plant.errors import ParameterError
 from dz_plant.models.base import PlantModel
 from dz_plant.models.pendulum import PendulumModel
@@ -62,10 +65,8 @@ class PDDZGains:
 
 def pd_law(error: Any, error_rate: Any, k_p: Any, k_d: Any, model_term: Any,
            k_sign: Any) -> dict[str, Any]:
-    """``u = -k_p e - k_d e' + model_term - k_sign sign(e')`` and its parts.
-
-    Elementwise: scalars give floats; arrays of shape ``(N,)`` (a batch of runs, per-run gains
-    allowed) give arrays.
+    """``u = -k_p e - k_d e' + model_term - k_sign sign(e')`` and its parts (the kernel
+    :func:`dz_control.kernels.pd.pd_law`), elementwise: scalars give floats, arrays give arrays.
 
     Args:
         error: Angle error ``e12`` (rad).
@@ -78,16 +79,16 @@ def pd_law(error: Any, error_rate: Any, k_p: Any, k_d: Any, model_term: Any,
     Returns:
         ``{'u', 'p_term', 'd_term', 'model_term', 'sign_term'}`` (effort units).
     """
-    p_term = -k_p * error
-    d_term = -k_d * error_rate
-    sign = np.sign(error_rate)
-    sign_term = -k_sign * (float(sign) if np.ndim(sign) == 0 else sign)
-    return {'u': p_term + d_term + model_term + sign_term, 'p_term': p_term, 'd_term': d_term,
-            'model_term': model_term, 'sign_term': sign_term}
+    u, p_term, d_term, sign_term = np.vectorize(_k.pd_law, otypes=[float] * 4)(
+        error, error_rate, k_p, k_d, model_term, k_sign)
+    if np.ndim(u) == 0:
+        u, p_term, d_term, sign_term = float(u), float(p_term), float(d_term), float(sign_term)
+    return {'u': u, 'p_term': p_term, 'd_term': d_term, 'model_term': model_term,
+            'sign_term': sign_term}
 
 
 class _PendulumPD(Controller):
-    """Shared step of the two PD variants; subclasses pick the model term and the sign gain."""
+    """Shared step of the two PD variants (the kernel :func:`dz_control.kernels.pd.pd_step`)."""
 
     def __init__(self, params: Any | None = None, model: PlantModel | None = None) -> None:
         if not isinstance(model, PendulumModel):
@@ -98,39 +99,38 @@ class _PendulumPD(Controller):
         self.pendulum: PendulumModel = model
         self.actuated = model.actuated_joint
         self.regulated = 1 - model.actuated_joint
-        self._signals: dict[str, float] = {}
+        self._sig = np.zeros(len(_k.SIGNALS))
+        self._stepped = False
         super().__init__(params, model)
+
+    @property
+    def gains_block(self) -> NDArray[np.float64]:
+        """The kernel's gains block of :attr:`params` and the nominal model."""
+        return pd_block(self.name, self.params, self.pendulum)
 
     def reset(self) -> None:
         """Stateless law: only the last signals are cleared."""
-        self._signals = {}
+        self._g = self.gains_block
+        self._stepped = False
 
-    def _model_term(self, q: np.ndarray, qd: np.ndarray) -> Any:
-        raise NotImplementedError
+    def set_params(self, params: Any) -> None:
+        """Replace the gains (validated)."""
+        super().set_params(params)
+        self._g = self.gains_block
 
-    def _sign_gain(self) -> Any:
-        return 0.0
-
-    def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> Any:
-        """Desired effort on the actuated joint (N or N m) for one sample.
-
-        Batch-capable: positions and velocities of shape ``(N, 2)`` give ``u`` of shape
-        ``(N,)`` (gains may be per-run arrays of shape ``(N,)``); one run gives a float.
-        """
-        q = np.asarray(state.position, dtype=float)
-        qd = np.asarray(state.velocity, dtype=float)
-        error = q[..., self.regulated] - ref.position
-        error_rate = qd[..., self.regulated] - ref.velocity
-        if q.ndim == 1:
-            error, error_rate = float(error), float(error_rate)
-        out = pd_law(error, error_rate, self.params.k_p, self.params.k_d,
-                     self._model_term(q, qd), self._sign_gain())
-        self._signals = {'e12': error, 'e22': error_rate, **out}
-        return out['u']
+    def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> float:
+        """Desired effort on the actuated joint (N or N m) for one sample."""
+        u = _k.pd_step(self._g, np.asarray(state.position, dtype=float),
+                       np.asarray(state.velocity, dtype=float), ref.position, ref.velocity,
+                       self._sig)
+        self._stepped = True
+        return float(u)
 
     def signals(self) -> dict[str, float]:
-        """Angle error and rate error, the P, D, model and sign terms, and ``u``."""
-        return dict(self._signals)
+        """Angle error and rate error, ``u``, and the P, D, model and sign terms."""
+        if not self._stepped:
+            return {}
+        return dict(zip(_k.SIGNALS, self._sig.tolist()))
 
 
 class PDGravity(_PendulumPD):
@@ -139,23 +139,9 @@ class PDGravity(_PendulumPD):
     name: ClassVar[str] = 'pd_gravity'
     params_type: ClassVar[type] = PDGravityGains
 
-    def _model_term(self, q: np.ndarray, qd: np.ndarray) -> Any:
-        return _scalar_if_one_run(self.pendulum.gravity(q)[..., self.actuated])
-
 
 class PDDZ(_PendulumPD):
     """PDDZ, eq. 18: ``u = -K_p e12 - K_d e22 + n_hat_1 - K sign(e22)`` (apply with NSI, eq. 17)."""
 
     name: ClassVar[str] = 'pddz'
     params_type: ClassVar[type] = PDDZGains
-
-    def _model_term(self, q: np.ndarray, qd: np.ndarray) -> Any:
-        return _scalar_if_one_run(self.pendulum.n_vector(q, qd)[..., self.actuated])
-
-    def _sign_gain(self) -> Any:
-        return _scalar_if_one_run(self.params.k_sign)
-
-
-def _scalar_if_one_run(value: Any) -> Any:
-    """A float for one run, the ``(N,)`` array for a batch."""
-    return float(value) if np.ndim(value) == 0 else np.asarray(value, dtype=float)

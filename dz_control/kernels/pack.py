@@ -24,8 +24,7 @@ from dz_control.kernels.control import (CC_CONTROLLER, CC_GAINS, CC_HEADER, CC_I
                                         CC_REGULATED, CONTROLLER_IDS, CS_SIZE, OUT_HEADER,
                                         control_reset)
 from dz_control.kernels.inverse import INVERSE_IDS, I_SIZE
-from dz_control.kernels.reference import MULTISINE, SETPOINT
-from dz_control.reference import MultiSine, SetPoint
+from dz_control.reference import reference_block
 from dz_plant.errors import ParameterError
 from dz_plant.kernels.pendulum import CART, CART_PARAMS, FURUTA, FURUTA_PARAMS
 
@@ -37,17 +36,6 @@ __all__ = ['OUTPUTS', 'adaptive_block', 'backstepping_block', 'controller_block'
 OUTPUTS = ('voltage', 'effort', 'reference', 'reference_velocity', 'error')
 _PENDULUMS = {'cart_pendulum': (CART, CART_PARAMS), 'furuta': (FURUTA, FURUTA_PARAMS)}
 _F64 = NDArray[np.float64]
-
-
-def reference_block(reference: MultiSine | SetPoint) -> _F64:
-    """``[kind, offset, n, a.., w.., phi..]`` (:mod:`dz_control.kernels.reference`)."""
-    if isinstance(reference, MultiSine):
-        n = len(reference.amplitudes)
-        return np.array([MULTISINE, reference.offset, n, *reference.amplitudes,
-                         *reference.frequencies, *reference.phases], dtype=float)
-    if isinstance(reference, SetPoint):
-        return np.array([SETPOINT, reference.offset, 0.0])
-    raise ParameterError(f'no reference kernel for {type(reference).__name__}')
 
 
 def inverse_block(estimate: Any, k_dz: float) -> _F64:

@@ -141,7 +141,7 @@ class ControllerNode(SchemaNode):
         status.message = 'plant silent' if silent and self.answered else 'running'
         status.values = [KeyValue(key=k, value=str(v)) for k, v in {
             'answered': self.answered, 'duplicate_states': self.duplicates,
-            'resets': self.resets, **self.law.controller.signals()}.items()]
+            'resets': self.resets, **self.law.signals()}.items()]
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [status]
@@ -161,7 +161,7 @@ class ControllerNode(SchemaNode):
                                        reason=f'read-only while running: {", ".join(frozen)}')
         try:
             config = self.config.with_changes(changes)
-            self.law.controller.set_params(config.gains)
+            self.law.set_gains(config.gains)
         except (ParameterError, TypeError) as err:
             return SetParametersResult(successful=False, reason=str(err))
         self.law.estimate = config.estimate

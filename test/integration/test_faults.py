@@ -907,8 +907,8 @@ def test_disk_full_stops_the_recorder_executable_with_exit_1(context, tmp_path):
         _umount(mnt)
     # The recorder stops by itself (the run does not go on with a dead recording), exit 1.
     assert code == 1, rec.text()[-2000:]
-    assert f'record: cannot write the bag {mnt / "full"}: [Errno 28] No space left on device' \
-        in rec.text(), rec.text()[-2000:]
+    want = f'cannot write the bag {mnt / "full"}: [Errno 28] No space left on device'
+    assert f'record: recording failed: {want}' in rec.text(), rec.text()[-2000:]
 
 
 @pytest.mark.timeout(60)
@@ -931,7 +931,7 @@ def test_unwritable_directory_fails_before_the_run(tmp_path):
         rec = subprocess.run([sys.executable, '-m', 'dz_control.ros.record_node', '--ros-args',
                               '-p', f'output_dir:={ro}', '-p', 'bag_name:=b'], env=env(),
                              cwd=ROOT, capture_output=True, text=True, timeout=30)
-        assert rec.returncode == 2 and f'{ro / "b"}' in rec.stderr, rec.stderr
+        assert rec.returncode == 1 and f'{ro / "b"}' in rec.stderr, rec.stderr  # an output error
         assert wall < 40.0
     finally:
         if os.geteuid() == 0:
