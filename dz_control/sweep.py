@@ -1,26 +1,39 @@
 """Monte Carlo sweeps of a scenario over parameter distributions, on the batch engine.
 
 :func:`sweep` draws the per-run parameters (reproducibly from the seed), runs them in chunks
-through :func:`~dz_control.batch.simulate_batch` and summarizes the per-run figures.
+through :func:`~dz_control.batch.simulate_batch` and summarizes the per-run figures. Given a
+``dask.distributed`` client (``client=``, see :mod:`dz_control.distributed`), the same chunks run
+as tasks on its workers, one task per chunk; the draws are made here either way, so a seed gives
+the same draws, per-run figures, diverged flags and stats on both engines, bit for bit (on
+workers running the same build as the caller).
 """
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Mapping
+import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from dz_control.batch import METRIC_KEYS, simulate_batch
+from dz_control.batch import METRIC_KEYS, BatchResult, simulate_batch
 from dz_control.config import controller_defaults
+from dz_control.errors import RunError
 from dz_control.scenario import load_scenario
 from dz_plant.config import plant_defaults
-from dz_plant.errors import ParameterError
+from dz_plant.errors import DzServoError, ParameterError
 
-__all__ = ['PRESETS', 'Distribution', 'SweepResult', 'nominal_value', 'parse_distribution',
-           'sweep']
+if TYPE_CHECKING:  # annotations only: dask is not imported by an in-process sweep
+    from distributed import Client
+
+__all__ = ['PRESETS', 'Distribution', 'Progress', 'SweepResult', 'nominal_value',
+           'parse_distribution', 'sweep']
+
+#: ``progress(done, total, lo, hi)``: chunk ``[lo, hi)`` finished, ``done`` of ``total`` chunks.
+Progress = Callable[[int, int, int, int], None]
 
 
 @dataclass(frozen=True)
@@ -102,7 +115,10 @@ class SweepResult:
         diverged: ``(n,)`` bool.
         stats: Per figure: ``median``, ``p5``, ``p95``, ``max``, ``mean`` over the runs that
             did not diverge.
-        wall_s: Wall-clock time of the batches (s).
+        wall_s: Wall-clock time of the batches (s): in process, the sum of the batch loops; on
+            dask, from the first submission to the last result gathered.
+        engine: ``'in-process'`` or ``'dask'``.
+        workers: Workers that ran the chunks (1 in process; the cluster's worker count).
     """
 
     scenario: str
@@ -115,6 +131,8 @@ class SweepResult:
     diverged: NDArray[np.bool_]
     stats: dict[str, dict[str, float]] = field(default_factory=dict)
     wall_s: float = 0.0
+    engine: str = 'in-process'
+    workers: int = 1
 
     def to_json(self) -> dict[str, Any]:
         """JSON-ready summary (per-run arrays included as lists)."""
@@ -122,7 +140,7 @@ class SweepResult:
             'scenario': self.scenario, 'n': self.n, 'seed': self.seed,
             'duration_s': self.duration_s, 'distributions': self.distributions,
             'diverged': int(np.count_nonzero(self.diverged)), 'stats': self.stats,
-            'wall_s': self.wall_s,
+            'wall_s': self.wall_s, 'engine': self.engine, 'workers': self.workers,
             'runs': {'draws': {k: v.tolist() for k, v in self.draws.items()},
                      'metrics': {k: [None if not math.isfinite(x) else x for x in v.tolist()]
                                  for k, v in self.metrics.items()}},
@@ -131,7 +149,8 @@ class SweepResult:
     def table(self) -> str:
         """The distribution of the figures as a text table."""
         lines = [f'sweep {self.scenario}: {self.n} runs x {self.duration_s:g} s, seed {self.seed}, '
-                 f'{int(np.count_nonzero(self.diverged))} diverged, {self.wall_s:.1f} s wall']
+                 f'{int(np.count_nonzero(self.diverged))} diverged, {self.wall_s:.1f} s wall'
+                 + (f' (dask, {self.workers} workers)' if self.engine == 'dask' else '')]
         for key, dist in self.distributions.items():
             lines.append(f'  {key} ~ {dist}')
         lines.append(f'{"figure":<16}{"median":>12}{"p5":>12}{"p95":>12}{"max":>12}')
@@ -165,9 +184,63 @@ def _stats(values: NDArray[np.float64]) -> dict[str, float]:
             'max': float(ok.max()), 'mean': float(ok.mean())}
 
 
+def _cancel(client: Client, futures: Sequence[Any]) -> None:
+    with contextlib.suppress(Exception):  # the client may be gone; the error is reported
+        client.cancel(list(futures))
+
+
+def _run_on_client(client: Client, plant: Mapping[str, Any], controller: Mapping[str, Any],
+                   duration_s: float, jobs: Sequence[Mapping[str, NDArray[np.float64]]],
+                   spans: Sequence[tuple[int, int]],
+                   progress: Progress | None) -> tuple[list[BatchResult], float, int]:
+    """The chunks as dask tasks (one ``simulate_batch`` each), gathered in chunk order.
+
+    Returns the batch results, the wall time (first submission to last result) and the worker
+    count. A task that raises a dz_servo error (a run's bad parameter) re-raises it; any other
+    failure (a worker dying, the scheduler going away) is a :class:`RunError` naming the chunk.
+    """
+    # dask is a heavy optional dependency, needed only by distributed sweeps: imported here so
+    # that an in-process sweep (and every core module) loads without it.
+    from distributed import as_completed
+
+    total = len(jobs)
+    results: list[BatchResult | None] = [None] * total
+    futures: list[Any] = []
+    current: int | None = None  # the chunk whose result is being fetched
+    start = time.perf_counter()
+    try:
+        futures = [client.submit(simulate_batch, plant, controller, duration_s, var, pure=False)
+                   for var in jobs]
+        index = {f.key: i for i, f in enumerate(futures)}
+        for done, fut in enumerate(as_completed(futures, loop=client.loop), 1):
+            current = index[fut.key]
+            results[current] = fut.result()
+            if progress is not None:
+                progress(done, total, *spans[current])
+            current = None
+        workers = len(client.nthreads())
+    except DzServoError:
+        _cancel(client, futures)
+        raise
+    except Exception as err:  # a worker or the cluster failed: a run failure
+        _cancel(client, futures)
+        where = ''
+        if current is not None:
+            lo, hi = spans[current]
+            where = f' chunk {current + 1}/{total} (runs {lo}..{hi - 1})'
+        raise RunError(f'dask sweep:{where} failed: {type(err).__name__}: {err}') from err
+    wall = time.perf_counter() - start
+    done_results = [r for r in results if r is not None]
+    if len(done_results) != total:  # as_completed returned early: never silently misalign
+        raise RunError(f'dask sweep: {total - len(done_results)} of {total} chunks returned '
+                       'no result')
+    return done_results, wall, workers
+
+
 def sweep(scenario: str | Mapping[str, Mapping[str, Any]],
           distributions: Mapping[str, Distribution | str], n: int, seed: int = 0, *,
-          duration_s: float | None = None, chunk: int = 1000) -> SweepResult:
+          duration_s: float | None = None, chunk: int = 1000, client: Client | None = None,
+          progress: Progress | None = None) -> SweepResult:
     """Monte Carlo of a scenario over parameter distributions, through :func:`simulate_batch`.
 
     Args:
@@ -179,7 +252,13 @@ def sweep(scenario: str | Mapping[str, Mapping[str, Any]],
         seed: Seed of the parameter draws; keys are drawn in sorted order, so a sweep is
             reproducible from ``(scenario, distributions, n, seed)``.
         duration_s: Sim time per run (s); default the scenario's ``run.duration_s`` (10 s).
-        chunk: Runs per batch (bounds the memory; the draws do not depend on it).
+        chunk: Runs per batch (bounds the memory; the draws do not depend on it). On dask, one
+            chunk is one task.
+        client: A ``dask.distributed.Client``: run the chunks as tasks on its cluster
+            (:mod:`dz_control.distributed` starts or connects one). ``None`` (default): in this
+            process, without importing dask.
+        progress: Called as ``progress(done, total, lo, hi)`` after each chunk (runs ``lo`` to
+            ``hi - 1``) finishes, in completion order.
 
     Returns:
         The draws, per-run figures and their distribution (median, p5, p95, max).
@@ -200,21 +279,28 @@ def sweep(scenario: str | Mapping[str, Mapping[str, Any]],
     draws = {key: dists[key].sample(rng, n, nominal_value(sections, key)) for key in sorted(dists)}
     plant = dict(sections.get('plant', {}))
     base_seed = int(plant.get('sensors.seed', 0))
-    metrics: dict[str, list[NDArray[np.float64]]] = {k: [] for k in METRIC_KEYS}
-    diverged: list[NDArray[np.bool_]] = []
-    wall = 0.0
-    for lo in range(0, n, chunk):
-        hi = min(n, lo + chunk)
+    controller = dict(sections.get('controller', {}))
+    spans = [(lo, min(n, lo + chunk)) for lo in range(0, n, chunk)]
+    jobs: list[dict[str, NDArray[np.float64]]] = []
+    for lo, hi in spans:
         var = {k: v[lo:hi] for k, v in draws.items()}
         var.setdefault('plant.sensors.seed', np.arange(lo, hi, dtype=float) + base_seed)
-        res = simulate_batch(plant, sections.get('controller', {}), duration_s, var)
-        wall += res.wall_s
-        for k in METRIC_KEYS:
-            metrics[k].append(res.metrics[k])
-        diverged.append(res.diverged)
+        jobs.append(var)
+    if client is None:
+        results, workers = [], 1
+        for done, (var, (lo, hi)) in enumerate(zip(jobs, spans), 1):
+            results.append(simulate_batch(plant, controller, duration_s, var))
+            if progress is not None:
+                progress(done, len(jobs), lo, hi)
+        wall = sum(r.wall_s for r in results)
+    else:
+        results, wall, workers = _run_on_client(client, plant, controller, duration_s, jobs,
+                                                spans, progress)
     out = SweepResult(scenario=name, n=n, seed=seed, duration_s=duration_s,
                       distributions={k: str(dists[k]) for k in sorted(dists)}, draws=draws,
-                      metrics={k: np.concatenate(v) for k, v in metrics.items()},
-                      diverged=np.concatenate(diverged), wall_s=wall)
+                      metrics={k: np.concatenate([r.metrics[k] for r in results])
+                               for k in METRIC_KEYS},
+                      diverged=np.concatenate([r.diverged for r in results]), wall_s=wall,
+                      engine='in-process' if client is None else 'dask', workers=workers)
     out.stats = {k: _stats(v) for k, v in out.metrics.items()}
     return out

@@ -1,9 +1,15 @@
-"""``dz-run sweep``: Monte Carlo of a scenario over parameter distributions (offline, no ROS)."""
+"""``dz-run sweep``: Monte Carlo of a scenario over parameter distributions (offline, no ROS).
+
+In this process by default; ``--workers N`` runs the chunks on a local dask cluster of ``N``
+processes, ``--scheduler tcp://HOST:PORT`` on an existing one (:mod:`dz_control.distributed`).
+"""
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Sequence
 
+from dz_control.distributed import CONNECT_TIMEOUT_S, dask_client
 from dz_control.fileio import write_json_atomic
 from dz_control.scenario import apply_overrides, load_scenario
 from dz_control.sweep import PRESETS, Distribution, parse_distribution, sweep
@@ -34,9 +40,24 @@ def _sweep_parser() -> argparse.ArgumentParser:
     for preset, keys in PRESETS.items():
         p.add_argument(f'--{preset.replace("_", "-")}', type=float, default=None,
                        metavar='FRAC', help=f'relative uniform error +-FRAC on {", ".join(keys)}')
-    p.add_argument('--chunk', type=int, default=1000, help='runs per batch (1000)')
+    p.add_argument('--chunk', type=int, default=1000,
+                   help='runs per batch (1000); on dask, one task per chunk')
+    where = p.add_mutually_exclusive_group()
+    where.add_argument('--workers', type=int, default=None, metavar='N',
+                       help='run the chunks on a local dask cluster of N worker processes '
+                            '(127.0.0.1, one thread each)')
+    where.add_argument('--scheduler', default=None, metavar='tcp://HOST:PORT',
+                       help='run the chunks on an existing dask cluster (dask scheduler / '
+                            'dask worker tcp://HOST:PORT)')
+    p.add_argument('--connect-timeout', type=float, default=CONNECT_TIMEOUT_S, metavar='S',
+                   help=f'seconds to wait for --scheduler to answer ({CONNECT_TIMEOUT_S:g})')
     p.add_argument('--json', default=None, metavar='PATH', help='write the result as JSON')
     return p
+
+
+def _progress(done: int, total: int, lo: int, hi: int) -> None:
+    print(f'dz-run sweep: chunk {done}/{total} done (runs {lo}..{hi - 1})', file=sys.stderr,
+          flush=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -44,9 +65,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     ``argv``: ``[SCENARIO] [-n N] [--seed S] [--duration T] [--controller C] [--inverse I]
     [--set NODE.PARAM=VALUE]... [--vary KEY=KIND:A:B]... [--deadzone-error F]
-    [--inertia-error F] [--friction-error F] [--chunk M] [--json PATH]``. With no distribution
-    given, ``--deadzone-error 0.2`` is used (the estimates +-20 %). Returns the exit code
-    (0, or 2 for invalid parameters, reported on stderr).
+    [--inertia-error F] [--friction-error F] [--chunk M] [--workers N | --scheduler ADDR]
+    [--connect-timeout S] [--json PATH]``. With no distribution given, ``--deadzone-error 0.2``
+    is used (the estimates +-20 %). One progress line per finished chunk goes to stderr.
+    Returns the exit code (0; 1 when the run fails, e.g. the scheduler cannot be reached or a
+    worker dies; 2 for invalid parameters; reported on stderr).
     """
     args = _sweep_parser().parse_args(argv)
     try:
@@ -66,9 +89,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             dists[key] = parse_distribution(spec)
         if not dists:
             dists = {k: Distribution('rel', -0.2, 0.2) for k in PRESETS['deadzone_error']}
-        result = sweep(sections, dists, args.runs, args.seed, duration_s=args.duration,
-                       chunk=args.chunk)
-    except (DzServoError, OSError) as err:
+        if args.workers is None and args.scheduler is None:
+            result = sweep(sections, dists, args.runs, args.seed, duration_s=args.duration,
+                           chunk=args.chunk, progress=_progress)
+        else:
+            with dask_client(workers=args.workers, scheduler=args.scheduler,
+                             connect_timeout_s=args.connect_timeout) as client:
+                result = sweep(sections, dists, args.runs, args.seed, duration_s=args.duration,
+                               chunk=args.chunk, client=client, progress=_progress)
+    except (DzServoError, OSError, KeyboardInterrupt) as err:
         return report_error('dz-run sweep', err)
     result.scenario = args.scenario
     print(result.table())
