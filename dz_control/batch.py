@@ -32,11 +32,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dz_control.config import build_control_law
+from dz_control.config import ControlLaw, build_control_law
+from dz_control.kernels.loop import BASE_COLUMNS, DIVERGED, PLANT_FAILED, closed_loops
 from dz_control.metrics import summarize
-from dz_control.simulate import closed_loop
+from dz_control.simulate import Trace, closed_loop, noise, record_width, trace_from_record
 from dz_plant.config import build_plant
 from dz_plant.errors import ParameterError
+from dz_plant.simulator import PlantSimulator
 
 __all__ = ['FIXED', 'METRIC_KEYS', 'BatchResult', 'simulate_batch']
 
@@ -48,6 +50,10 @@ METRIC_KEYS = ('tracking_rmse', 'max_error', 'final_error', 'control_rmse', 'tv_
 FIXED = ('plant.rate_hz', 'plant.model', 'plant.clock_mode', 'plant.initial_state',
          'controller.controller', 'controller.model', 'controller.inverse',
          'controller.regulated_joint')
+
+#: Runs compiled and run in parallel at once (bounds the record memory: 256 runs x 20,000
+#: samples x 3 columns is 123 MB).
+GROUP = 256
 
 _TRACE_KEYS = ('error', 'effort', 'voltage', 'applied_voltage', 'torque', 'reference',
                'position', 'velocity', 'true_state')
@@ -156,11 +162,7 @@ def simulate_batch(plant_params: Mapping[str, Any], controller_params: Mapping[s
     cfg, base = build_plant(plant_params)
     samples = int(round(duration_s * cfg.rate_hz))
     dt = base.dt
-    metrics = {k: np.full(count, np.nan) for k in METRIC_KEYS}
-    diverged = np.zeros(count, dtype=bool)
-    rows: dict[str, list[NDArray[np.float64]]] = {k: [] for k in _TRACE_KEYS}
-    t_axis = np.arange(samples) * dt
-    wall = 0.0
+    runs = []
     for i in range(count):
         seed = None if 'plant.sensors.seed' in var else base.sensors.seed + i
         p_i, c_i = _run_sections(plant_params, controller_params, var, i, seed)
@@ -172,21 +174,63 @@ def simulate_batch(plant_params: Mapping[str, Any], controller_params: Mapping[s
             law, _ = build_control_law(c_i)
         except ParameterError as err:
             raise ParameterError(f'controller run {i}: {err}') from None
-        start = time.perf_counter()
-        trace = closed_loop(sim, law, samples)
-        wall += time.perf_counter() - start
-        diverged[i] = trace.diverged
-        if not trace.diverged:
-            for key, value in summarize(trace.error, trace.effort, trace.voltage, dt).items():
-                metrics[key][i] = value
-        if traces:
-            for key in _TRACE_KEYS:
-                series = getattr(trace, key)
-                full = np.full((samples,) + series.shape[1:], np.nan)
-                full[:len(series)] = series
-                rows[key].append(full)
+        runs.append((sim, law))
+    metrics = {k: np.full(count, np.nan) for k in METRIC_KEYS}
+    diverged = np.zeros(count, dtype=bool)
+    rows: dict[str, list[NDArray[np.float64]]] = {k: [] for k in _TRACE_KEYS}
+    start = time.perf_counter()
+    for lo in range(0, count, GROUP):
+        for i, trace in enumerate(_group_traces(runs[lo:lo + GROUP], samples, traces), lo):
+            diverged[i] = trace.diverged
+            if not trace.diverged:
+                for key, value in summarize(trace.error, trace.effort, trace.voltage,
+                                            dt).items():
+                    metrics[key][i] = value
+            if traces:
+                for key in _TRACE_KEYS:
+                    series = getattr(trace, key)
+                    full = np.full((samples,) + series.shape[1:], np.nan)
+                    full[:len(series)] = series
+                    rows[key].append(full)
+    wall = time.perf_counter() - start
     trace_out = None
     if traces:
-        trace_out = {'t': t_axis, **{k: np.stack(v) for k, v in rows.items()}}
+        trace_out = {'t': np.arange(samples) * dt, **{k: np.stack(v) for k, v in rows.items()}}
     return BatchResult(n=count, metrics=metrics, diverged=diverged, variations=var, wall_s=wall,
                        samples=samples, duration_s=samples * dt, traces=trace_out)
+
+
+def _group_traces(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int,
+                  traces: bool) -> list[Trace]:
+    """The traces of a group of runs: compiled runs in parallel, each with the compiled loop
+    (only the error, effort and voltage are recorded unless ``traces``), a run with a
+    controller written in Python through :func:`~dz_control.simulate.closed_loop`."""
+    if not all(law.compiled for _, law in runs) or len({(s.c.size, s.buf.shape, l.cc.size)
+                                                         for s, l in runs}) != 1:
+        return [closed_loop(sim, law, samples) for sim, law in runs]
+    sim0, law0 = runs[0]
+    width = record_width(sim0, law0) if traces else len(BASE_COLUMNS)
+    n = len(runs)
+    rec = np.empty((n, samples, width))
+    done = np.zeros(n, dtype=np.int64)
+    status = np.zeros(n, dtype=np.int64)
+    # The noise only enters the torque reading, which no controller reads: drawn for traces.
+    noise_rows = np.stack([noise(sim, samples) if traces else np.zeros(samples)
+                           for sim, _ in runs])
+    closed_loops(np.stack([s.c for s, _ in runs]), np.stack([s.s for s, _ in runs]),
+                 np.stack([s.buf for s, _ in runs]), np.stack([l.cc for _, l in runs]),
+                 np.stack([l.cs for _, l in runs]), np.stack([l.out for _, l in runs]),
+                 noise_rows, rec, done, status)
+    if traces:
+        return [trace_from_record(sim, law, rec[i], int(done[i]), int(status[i]))
+                for i, (sim, law) in enumerate(runs)]
+    out = []
+    for i in range(n):
+        if status[i] == PLANT_FAILED:
+            raise RuntimeError('plant kernel: the delay history does not hold x(t - tau)')
+        r = rec[i, :done[i]]
+        out.append(Trace(t=np.empty(0), position=np.empty((0, 0)), velocity=np.empty((0, 0)),
+                         true_state=np.empty((0, 0)), reference=np.empty(0), error=r[:, 0],
+                         effort=r[:, 1], voltage=r[:, 2], applied_voltage=np.empty(0),
+                         torque=np.empty(0), signals={}, diverged=status[i] == DIVERGED))
+    return out

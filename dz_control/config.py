@@ -209,6 +209,7 @@ class ControlLaw:
         self.compiled = controller.name in CONTROLLER_IDS and type(controller) is controller_class(
             controller.name)
         self._names: tuple[str, ...] = ()
+        #: The compiled law's signal names, in the order of its output block.
         if self.compiled:
             self._pack()
             self.cs = getattr(controller, 'state', np.zeros(CS_SIZE))
@@ -277,6 +278,11 @@ class ControlLaw:
         return ControlOutput(voltage=o[0], effort=o[1],
                              reference=ReferenceSample(o[2], o[3], math.nan), error=o[4],
                              signals=dict(zip(self._names, o[5:])))
+
+    @property
+    def signals_names(self) -> tuple[str, ...]:
+        """The names of the compiled law's signals, in output order."""
+        return self._names
 
     def signals(self) -> dict[str, float]:
         """The controller's signals of the last sample."""

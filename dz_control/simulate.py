@@ -16,10 +16,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dz_control.config import ControlLaw, build_control_law
+from dz_control.kernels.loop import DIVERGED, PLANT_FAILED, columns
+from dz_control.kernels.loop import closed_loop as loop_kernel
 from dz_plant.config import build_plant
 from dz_plant.simulator import PlantSimulator
 
-__all__ = ['TRACE_KEYS', 'Trace', 'closed_loop', 'simulate']
+__all__ = ['TRACE_KEYS', 'Trace', 'closed_loop', 'noise', 'record_width', 'simulate',
+           'trace_from_record']
 
 #: The per-sample series of a :class:`Trace` besides the controller's signals.
 TRACE_KEYS = ('t', 'position', 'velocity', 'true_state', 'reference', 'error', 'effort',
@@ -62,6 +65,10 @@ class Trace:
 def closed_loop(sim: PlantSimulator, law: ControlLaw, samples: int) -> Trace:
     """Run ``samples`` samples of the closed loop from the simulator's current state.
 
+    A built-in law runs compiled (:func:`dz_control.kernels.loop.closed_loop`, one call for
+    the whole run); a controller written in Python runs sample by sample here, on the same
+    plant kernel.
+
     Args:
         sim: The plant (advanced in place).
         law: The control law (its adaptive state advances in place).
@@ -70,7 +77,12 @@ def closed_loop(sim: PlantSimulator, law: ControlLaw, samples: int) -> Trace:
     Returns:
         The trace; a run whose command stops being finite ends early with ``diverged`` set
         (the plant node would reject that command).
+
+    Raises:
+        RuntimeError: when the plant kernel fails (the delay history was too short).
     """
+    if law.compiled:
+        return _compiled(sim, law, samples)
     cols: dict[str, list[Any]] = {k: [] for k in TRACE_KEYS}
     signals: dict[str, list[float]] = {}
     dt = sim.dt
@@ -101,6 +113,47 @@ def closed_loop(sim: PlantSimulator, law: ControlLaw, samples: int) -> Trace:
               else np.asarray(v, dtype=float) for k, v in cols.items()}
     return Trace(signals={k: np.asarray(v) for k, v in signals.items()}, diverged=diverged,
                  **arrays)
+
+
+def _compiled(sim: PlantSimulator, law: ControlLaw, samples: int) -> Trace:
+    rec = np.empty((samples, record_width(sim, law)))
+    c, s, buf = sim.kernel_arrays()
+    done, status = loop_kernel(c, s, buf, law.cc, law.cs, law.out, noise(sim, samples), rec)
+    return trace_from_record(sim, law, rec, done, status)
+
+
+def record_width(sim: PlantSimulator, law: ControlLaw) -> int:
+    """Columns of a full record row of the compiled loop for this plant and law."""
+    cols = columns(len(sim.model.joint_names), sim.model.n_states, len(law.signals_names))
+    return cols['signals'].stop
+
+
+def trace_from_record(sim: PlantSimulator, law: ControlLaw, rec: NDArray[np.float64],
+                      done: int, status: int) -> Trace:
+    """The :class:`Trace` of a compiled run's full record (``done`` rows, the loop's status).
+
+    Raises:
+        RuntimeError: when the plant kernel failed (the delay history was too short).
+    """
+    if status == PLANT_FAILED:
+        raise RuntimeError('plant kernel: the delay history does not hold x(t - tau)')
+    cols = columns(len(sim.model.joint_names), sim.model.n_states, len(law.signals_names))
+    rec = rec[:done]
+    return Trace(t=np.arange(done) * sim.dt, position=rec[:, cols['position']].copy(),
+                 velocity=rec[:, cols['velocity']].copy(),
+                 true_state=rec[:, cols['true_state']].copy(), reference=rec[:, 5].copy(),
+                 error=rec[:, 0].copy(), effort=rec[:, 1].copy(), voltage=rec[:, 2].copy(),
+                 applied_voltage=rec[:, 3].copy(), torque=rec[:, 4].copy(),
+                 signals={n: rec[:, cols['signals'].start + i].copy()
+                          for i, n in enumerate(law.signals_names)},
+                 diverged=status == DIVERGED)
+
+
+def noise(sim: PlantSimulator, samples: int) -> NDArray[np.float64]:
+    """The torque-sensor noise of the next ``samples`` samples, drawn as :meth:`measure` would
+    (one ``normal`` call of ``samples`` draws gives the same stream as ``samples`` calls)."""
+    std = sim.sensors.torque_noise_std
+    return sim._rng.normal(0.0, std, samples) if std > 0.0 else np.zeros(samples)
 
 
 def simulate(plant_params: Mapping[str, Any], controller_params: Mapping[str, Any],

@@ -46,7 +46,7 @@ from dz_control.kernels.backstepping import backstepping_step
 from dz_control.kernels.inverse import I_SIZE, SMOOTH, apply_inverse_block
 from dz_control.kernels.pd import pd_step
 from dz_control.kernels.reference import reference_sample
-from dz_plant.kernels.jit import kernel
+from dz_plant.kernels.jit import inline_kernel, kernel
 
 __all__ = ['AFRC', 'ARC', 'BACKSTEPPING', 'CC_HEADER', 'CONTROLLER_IDS', 'CS_SIZE', 'OUT_HEADER',
            'PDDZ', 'PD_GRAVITY', 'STATUS_EFFORT', 'STATUS_LAYOUT', 'STATUS_OK', 'STATUS_STATE',
@@ -99,7 +99,7 @@ def control_reset(cc: np.ndarray, cs: np.ndarray) -> None:
         cs[:] = 0.0
 
 
-@kernel
+@inline_kernel
 def control_step(cc: np.ndarray, cs: np.ndarray, t: float, position: np.ndarray,
                  velocity: np.ndarray, dt: float, out: np.ndarray) -> int:
     """One sample of the control law (see the module docstring for the blocks).

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from dz_plant.kernels.jit import kernel
+from dz_plant.kernels.jit import inline_kernel, kernel
 
 __all__ = ['DZ_SIZE', 'deadzone_at', 'deadzone_at_rows', 'deadzone_output', 'deadzone_parameters',
            'deadzone_parameters_rows']
@@ -19,7 +19,7 @@ __all__ = ['DZ_SIZE', 'deadzone_at', 'deadzone_at_rows', 'deadzone_output', 'dea
 DZ_SIZE = 11
 
 
-@kernel
+@inline_kernel
 def deadzone_output(v: float, m_p: float, b_p: float, m_n: float, b_n: float) -> float:
     """``DZ(v)`` (output units: N m, N or 1) for input ``v`` (V); ``b_n < b_p``."""
     if v >= b_p:
@@ -29,14 +29,14 @@ def deadzone_output(v: float, m_p: float, b_p: float, m_n: float, b_n: float) ->
     return 0.0
 
 
-@kernel
+@inline_kernel
 def deadzone_parameters(t: float, dz: np.ndarray) -> tuple[float, float, float, float]:
     """``(m_p, b_p, m_n, b_n)`` at time ``t`` (s): ``a + a_amp sin(omega t + phase)`` each."""
     s = math.sin(dz[8] * t + dz[9])
     return dz[0] + dz[4] * s, dz[1] + dz[5] * s, dz[2] + dz[6] * s, dz[3] + dz[7] * s
 
 
-@kernel
+@inline_kernel
 def deadzone_at(v: float, t: float, dz: np.ndarray) -> float:
     """``DZ(v, t)`` for a parameter block ``dz`` (shape ``(DZ_SIZE,)``, see :data:`DZ_SIZE`)."""
     if dz[10] == 0.0:

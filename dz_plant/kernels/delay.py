@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from dz_plant.kernels.jit import kernel
+from dz_plant.kernels.jit import inline_kernel
 
 __all__ = ['DELAY1_PARAMS', 'DELAY2_PARAMS', 'delay_example_1_dynamics',
            'delay_example_2_dynamics', 'real_power']
@@ -18,7 +18,7 @@ DELAY1_PARAMS = ('delay_s', 'disturbance_amplitude')
 DELAY2_PARAMS = ('delay_s', 'odd_even_powers')
 
 
-@kernel
+@inline_kernel
 def real_power(x: float, p: int, q: int) -> float:
     """Real-branch ``x^(p/q)`` for ``p >= 0`` and odd ``q > 0``: odd in ``x`` for odd ``p``."""
     magnitude = math.pow(abs(x), p / q)
@@ -27,7 +27,7 @@ def real_power(x: float, p: int, q: int) -> float:
     return magnitude
 
 
-@kernel
+@inline_kernel
 def delay_example_1_dynamics(t: float, x: np.ndarray, u: float, xd: np.ndarray,
                              p: np.ndarray, out: np.ndarray) -> None:
     """Eq. 38: ``eta' = -eta + x1/2``, ``x1' = x2 + x1(t-tau)^(5/3)``,
@@ -38,7 +38,7 @@ def delay_example_1_dynamics(t: float, x: np.ndarray, u: float, xd: np.ndarray,
     out[2] = u + real_power(x2, 7, 5) + p[1] * math.sin(t)
 
 
-@kernel
+@inline_kernel
 def delay_example_2_dynamics(t: float, x: np.ndarray, u: float, xd: np.ndarray,
                              p: np.ndarray, out: np.ndarray) -> None:
     """Eq. 40 for ``x = [eta, x1, x2, x3]``: ``eta' = -2 eta + eta x1/(1 + eta^2)``,

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from dz_plant.kernels.jit import kernel
+from dz_plant.kernels.jit import inline_kernel, kernel
 
 __all__ = ['HISTORY_EPS', 'history_capacity', 'history_push', 'history_read', 'rk4_combine',
            'rk4_stage']
@@ -24,14 +24,14 @@ def history_capacity(tau: float, h: float) -> int:
     return int(np.ceil(tau / h)) + 4
 
 
-@kernel
+@inline_kernel
 def rk4_stage(x: np.ndarray, c: float, k: np.ndarray, out: np.ndarray) -> None:
     """``out = x + c k`` (``c`` is ``h/2`` or ``h``): the state at an RK4 stage."""
     for i in range(x.shape[0]):
         out[i] = x[i] + c * k[i]
 
 
-@kernel
+@inline_kernel
 def rk4_combine(x: np.ndarray, h: float, k1: np.ndarray, k2: np.ndarray, k3: np.ndarray,
                 k4: np.ndarray, out: np.ndarray) -> None:
     """``out = x + h/6 (k1 + 2 k2 + 2 k3 + k4)``: the classical RK4 step from the four slopes."""

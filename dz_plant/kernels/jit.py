@@ -29,7 +29,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, TypeVar
 
-__all__ = ['CACHE_DIR', 'kernel']
+__all__ = ['CACHE_DIR', 'inline_kernel', 'kernel', 'parallel_kernel']
 
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 F = TypeVar('F', bound=Callable[..., Any])
@@ -75,3 +75,20 @@ warnings.filterwarnings('ignore', message="Code running in object mode won't all
 def kernel(fn: F) -> F:
     """Compile ``fn`` as a cached, GIL-free numba kernel (see the module docstring)."""
     return numba.njit(cache=True, nogil=True, error_model='numpy')(fn)
+
+
+def inline_kernel(fn: F) -> F:
+    """:func:`kernel` inlined into its callers at numba's level (``inline='always'``), for the
+    kernels of the sample loop: the array views passed to a called kernel cost reference
+    counting and a call each. Measured on this machine (PMSM + AFRC + smooth inverse): the
+    plant step in a compiled loop 1,110 ns per sample with the model, dead-zone, sensor and
+    RK4 kernels called, 725 ns with them inlined; the whole closed loop 1.5 us per sample with
+    the plant and control steps called, 1.1 us with them inlined. The price is compile time
+    (a fresh install compiles the loop in tens of seconds, once; ``startup.cold_compile_s``)."""
+    return numba.njit(cache=True, nogil=True, error_model='numpy', inline='always')(fn)
+
+
+def parallel_kernel(fn: F) -> F:
+    """:func:`kernel` whose ``numba.prange`` loops run on the machine's cores (the batch
+    engine's loop over runs)."""
+    return numba.njit(cache=True, nogil=True, error_model='numpy', parallel=True)(fn)

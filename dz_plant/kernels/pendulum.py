@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from dz_plant.kernels.jit import kernel
+from dz_plant.kernels.jit import inline_kernel, kernel
 
 __all__ = ['CART_PARAMS', 'FURUTA_PARAMS', 'CART', 'FURUTA', 'pendulum_coriolis',
            'pendulum_coriolis_bar', 'pendulum_damping', 'pendulum_dynamics', 'pendulum_gravity',
@@ -33,7 +33,7 @@ CART = 1
 FURUTA = 2
 
 
-@kernel
+@inline_kernel
 def pendulum_mass_matrix(kind: int, th: float, p: np.ndarray) -> tuple[float, float, float]:
     """``(M11, M12, M22)`` of the symmetric inertia matrix at pendulum angle ``th`` (rad)."""
     if kind == CART:
@@ -45,7 +45,7 @@ def pendulum_mass_matrix(kind: int, th: float, p: np.ndarray) -> tuple[float, fl
             p[1] + m1 * l1 ** 2)
 
 
-@kernel
+@inline_kernel
 def pendulum_mass_gradient(kind: int, th: float, p: np.ndarray) -> tuple[float, float]:
     """``(dM11/dth, dM12/dth)``; ``dM22/dth = 0`` and nothing depends on ``q1``."""
     if kind == CART:
@@ -54,7 +54,7 @@ def pendulum_mass_gradient(kind: int, th: float, p: np.ndarray) -> tuple[float, 
     return m1 * l1 ** 2 * math.sin(2.0 * th), m1 * l1 * l0 * math.sin(th)
 
 
-@kernel
+@inline_kernel
 def pendulum_gravity(kind: int, th: float, p: np.ndarray) -> float:
     """``G_2 = -m g l sin th`` (N m); ``G_1 = 0``."""
     if kind == CART:
@@ -62,7 +62,7 @@ def pendulum_gravity(kind: int, th: float, p: np.ndarray) -> float:
     return -p[2] * p[6] * p[5] * math.sin(th)
 
 
-@kernel
+@inline_kernel
 def pendulum_damping(kind: int, p: np.ndarray) -> tuple[float, float]:
     """Viscous friction ``(b_1, b_2)`` of the two joints."""
     if kind == CART:
@@ -70,7 +70,7 @@ def pendulum_damping(kind: int, p: np.ndarray) -> tuple[float, float]:
     return p[7], p[8]
 
 
-@kernel
+@inline_kernel
 def pendulum_terms(kind: int, th: float, qd0: float, qd1: float,
                    p: np.ndarray) -> tuple[float, float, float, float]:
     """``(C q')_1, (C q')_2`` (the Christoffel ``C``) and ``(M' q')_1, (M' q')_2``.
@@ -120,7 +120,7 @@ def pendulum_n_vector(kind: int, th: float, qd0: float, qd1: float,
     return n0, n1
 
 
-@kernel
+@inline_kernel
 def pendulum_dynamics(kind: int, x: np.ndarray, u: float, p: np.ndarray,
                       out: np.ndarray) -> None:
     """``out = [q', M^-1 ([u, 0] - C q' - G - B q')]`` for ``x = [q1, q2, q1', q2']``;

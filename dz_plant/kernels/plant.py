@@ -23,7 +23,7 @@ import numpy as np
 from dz_plant.kernels.deadzone import deadzone_at
 from dz_plant.kernels.dynamics import dynamics
 from dz_plant.kernels.integrator import history_push, history_read, rk4_combine, rk4_stage
-from dz_plant.kernels.jit import kernel
+from dz_plant.kernels.jit import inline_kernel, kernel
 from dz_plant.kernels.sensors import dac_convert, quantize
 
 __all__ = ['C_HEADER', 'S_HEADER', 'STATUS_HISTORY', 'STATUS_OK', 'plant_reset', 'plant_step']
@@ -42,28 +42,19 @@ STATUS_HISTORY = 1
 W_K1, W_K2, W_K3, W_K4, W_Y, W_XD, W_XNEW, W_DX = range(8)
 
 
-@kernel
-def _torque(c: np.ndarray, s: np.ndarray, t: float) -> float:
-    if s[S_ENABLED] == 0.0:
-        return 0.0
-    o = int(c[C_DZ])
-    return deadzone_at(s[S_VOLTAGE], t, c[o:o + 11])
-
-
-@kernel
-def _rhs(c: np.ndarray, s: np.ndarray, buf: np.ndarray, t: float, y: np.ndarray, u: float,
+@inline_kernel
+def _rhs(model: int, t: float, y: np.ndarray, u: float, p: np.ndarray, history: bool,
+         c: np.ndarray, s: np.ndarray, buf: np.ndarray, xd: np.ndarray,
          out: np.ndarray) -> None:
     """``out = f(t, y)`` with effort ``u`` and, for delay models, ``x(t - tau)`` from the ring."""
-    nx = int(c[C_NX])
-    xd = buf[buf.shape[0] - 8 + W_XD]
-    if c[C_HISTORY] != 0.0:
+    if history:
+        nx = int(c[C_NX])
         cap = int(c[C_CAP])
         o = int(c[C_X0])
         if not history_read(t, c[C_TAU], c[C_DT] / c[C_SUBSTEPS], 0.0, c[o:o + nx],
                             buf[:cap], buf[cap:2 * cap], int(s[S_COUNT]), xd):
             s[S_STATUS] = STATUS_HISTORY
-    p = int(c[C_PARAMS])
-    dynamics(int(c[C_MODEL]), t, y, u, xd, c[p:p + int(c[C_NPARAMS])], out)
+    dynamics(model, t, y, u, xd, p, out)
 
 
 @kernel
@@ -93,12 +84,14 @@ def plant_reset(c: np.ndarray, s: np.ndarray, buf: np.ndarray) -> None:
     s[S_HEADER + nx + nj:S_HEADER + nx + 2 * nj] = 0.0
     if c[C_HISTORY] != 0.0:
         cap = int(c[C_CAP])
-        dx = buf[buf.shape[0] - 8 + W_DX]
-        _rhs(c, s, buf, 0.0, x, 0.0, dx)
-        s[S_COUNT] = history_push(buf[:cap], buf[cap:2 * cap], 0, x, dx)
+        w = buf.shape[0] - 8
+        op = int(c[C_PARAMS])
+        _rhs(int(c[C_MODEL]), 0.0, x, 0.0, c[op:op + int(c[C_NPARAMS])], True, c, s, buf,
+             buf[w + W_XD], buf[w + W_DX])
+        s[S_COUNT] = history_push(buf[:cap], buf[cap:2 * cap], 0, x, buf[w + W_DX])
 
 
-@kernel
+@inline_kernel
 def plant_step(c: np.ndarray, s: np.ndarray, buf: np.ndarray, command_v: float,
                enabled: bool) -> int:
     """Apply ``command_v`` (V) over one period and advance to the next sample.
@@ -112,8 +105,13 @@ def plant_step(c: np.ndarray, s: np.ndarray, buf: np.ndarray, command_v: float,
         :data:`STATUS_OK`, or :data:`STATUS_HISTORY` when the delay history was too short.
     """
     nx, nj = int(c[C_NX]), int(c[C_NJ])
-    v_out, saturated = dac_convert(command_v, c[int(c[C_DAC]):int(c[C_DAC]) + 5])
-    s[S_VOLTAGE] = v_out if enabled else 0.0
+    model = int(c[C_MODEL])
+    odac, odz, op = int(c[C_DAC]), int(c[C_DZ]), int(c[C_PARAMS])
+    dz = c[odz:odz + 11]
+    p = c[op:op + int(c[C_NPARAMS])]
+    v_out, saturated = dac_convert(command_v, c[odac:odac + 5])
+    voltage = v_out if enabled else 0.0
+    s[S_VOLTAGE] = voltage
     s[S_SATURATED] = 1.0 if (saturated and enabled) else 0.0
     s[S_ENABLED] = 1.0 if enabled else 0.0
     dt = c[C_DT]
@@ -123,26 +121,30 @@ def plant_step(c: np.ndarray, s: np.ndarray, buf: np.ndarray, command_v: float,
     x = s[S_HEADER:S_HEADER + nx]
     w = buf.shape[0] - 8
     k1, k2, k3, k4 = buf[w + W_K1], buf[w + W_K2], buf[w + W_K3], buf[w + W_K4]
-    y, x_new, dx = buf[w + W_Y], buf[w + W_XNEW], buf[w + W_DX]
+    y, x_new, dx, xd = buf[w + W_Y], buf[w + W_XNEW], buf[w + W_DX], buf[w + W_XD]
     history = c[C_HISTORY] != 0.0
-    varying = history or c[int(c[C_DZ]) + 10] != 0.0
+    varying = history or dz[10] != 0.0
+    locked = s[S_LOCKED] != 0.0
     lock = int(c[C_LOCK])
     for i in range(substeps):
         t = t0 + i * h
         half = t + 0.5 * h
         # A constant dead-zone under a held command gives a constant torque over the step.
-        u1 = _torque(c, s, t)
-        _rhs(c, s, buf, t, x, u1, k1)
+        u1 = deadzone_at(voltage, t, dz) if enabled else 0.0
+        u2 = u1
+        u4 = u1
+        if varying and enabled:
+            u2 = deadzone_at(voltage, half, dz)
+            u4 = deadzone_at(voltage, t + h, dz)
+        _rhs(model, t, x, u1, p, history, c, s, buf, xd, k1)
         rk4_stage(x, 0.5 * h, k1, y)
-        u2 = _torque(c, s, half) if varying else u1
-        _rhs(c, s, buf, half, y, u2, k2)
+        _rhs(model, half, y, u2, p, history, c, s, buf, xd, k2)
         rk4_stage(x, 0.5 * h, k2, y)
-        _rhs(c, s, buf, half, y, u2, k3)
+        _rhs(model, half, y, u2, p, history, c, s, buf, xd, k3)
         rk4_stage(x, h, k3, y)
-        u4 = _torque(c, s, t + h) if varying else u1
-        _rhs(c, s, buf, t + h, y, u4, k4)
+        _rhs(model, t + h, y, u4, p, history, c, s, buf, xd, k4)
         rk4_combine(x, h, k1, k2, k3, k4, x_new)
-        if s[S_LOCKED] != 0.0:
+        if locked:
             for j in range(nx):
                 if c[lock + j] == 0.0:
                     x[j] = x_new[j]
@@ -150,10 +152,10 @@ def plant_step(c: np.ndarray, s: np.ndarray, buf: np.ndarray, command_v: float,
             x[:] = x_new
         if history:
             cap = int(c[C_CAP])
-            _rhs(c, s, buf, t + h, x, _torque(c, s, t + h), dx)
+            _rhs(model, t + h, x, u4, p, True, c, s, buf, xd, dx)
             s[S_COUNT] = history_push(buf[:cap], buf[cap:2 * cap], int(s[S_COUNT]), x, dx)
     s[S_STEP] += 1.0
-    s[S_EFFORT] = _torque(c, s, s[S_STEP] * dt)
+    s[S_EFFORT] = deadzone_at(voltage, s[S_STEP] * dt, dz) if enabled else 0.0
     prev = S_HEADER + nx
     vel = prev + nj
     oq, oi = int(c[C_QUANTUM]), int(c[C_POSIDX])

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from dz_plant.kernels.jit import kernel
+from dz_plant.kernels.jit import inline_kernel
 
 __all__ = ['PMSM_PARAMS', 'pmsm_dynamics', 'pmsm_unstructured_torque']
 
@@ -20,7 +20,7 @@ PMSM_PARAMS = ('inertia', 'damping', 'friction_enabled', 'coulomb_friction', 'st
                'disturbance_offset', 'disturbance_amplitude', 'disturbance_frequency_hz')
 
 
-@kernel
+@inline_kernel
 def pmsm_unstructured_torque(t: float, theta: float, omega: float, p: np.ndarray) -> float:
     """``T_un(theta, w) + T_d(t)`` (N m) for the parameter block ``p`` (:data:`PMSM_PARAMS`)."""
     torque = 0.0 * omega
@@ -35,7 +35,7 @@ def pmsm_unstructured_torque(t: float, theta: float, omega: float, p: np.ndarray
     return torque
 
 
-@kernel
+@inline_kernel
 def pmsm_dynamics(t: float, x: np.ndarray, u: float, xd: np.ndarray, p: np.ndarray,
                   out: np.ndarray) -> None:
     """``out = x'`` for ``x = [theta (rad), w (rad/s)]`` and motor torque ``u`` (N m);

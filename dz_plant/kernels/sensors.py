@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dz_plant.kernels.jit import kernel
+from dz_plant.kernels.jit import inline_kernel, kernel
 
 __all__ = ['SENSOR_SIZE', 'dac_convert', 'dac_convert_rows', 'quantize', 'quantize_rows']
 
@@ -12,7 +12,7 @@ __all__ = ['SENSOR_SIZE', 'dac_convert', 'dac_convert_rows', 'quantize', 'quanti
 SENSOR_SIZE = 5
 
 
-@kernel
+@inline_kernel
 def quantize(x: float, quantum: float) -> float:
     """``x`` rounded (half to even) to the nearest multiple of ``quantum``; 0 passes ``x``."""
     if quantum > 0.0:
@@ -20,7 +20,7 @@ def quantize(x: float, quantum: float) -> float:
     return x
 
 
-@kernel
+@inline_kernel
 def dac_convert(v: float, dac: np.ndarray) -> tuple[float, bool]:
     """The DAC output (V) for the command ``v`` (V), and whether it saturated.
 

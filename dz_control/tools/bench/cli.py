@@ -40,7 +40,9 @@ from dz_control.fileio import write_json_atomic
 from dz_control.ros.compose import run_scenario
 from dz_control.ros.probes import lockstep_trivial_once, realtime_once, recording_once
 from dz_control.scenario import apply_overrides, load_scenario
-from dz_control.tools.bench.offline import bench_batch, bench_single_run
+from dz_control.distributed import bench_dask
+from dz_control.tools.bench.offline import (bench_batch, bench_per_sample, bench_single_run,
+                                            bench_startup, bench_thread_scaling)
 from dz_plant.errors import DzServoError
 from dz_plant.rt import set_realtime_priority
 
@@ -244,13 +246,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                 results['lockstep'] = bench_lockstep(args.lockstep_s, args.repeats)
             elif name == 'offline':
                 single = bench_single_run(repeats=args.repeats)
-                batch = bench_batch(repeats=args.repeats)
+                batch = bench_batch(ns=(1, 100, 1000), repeats=args.repeats)
+                per_sample = bench_per_sample(repeats=args.repeats)
+                scaling = bench_thread_scaling(repeats=args.repeats)
                 results['offline'] = {
                     'single_run_realtime_factor': single.pop('single_run_realtime_factor'),
+                    'per_sample_us': per_sample.pop('per_sample_us'),
                     'batch_run_seconds_per_s': batch.pop('batch_run_seconds_per_s'),
+                    'batch_thread_scaling': scaling.pop('batch_thread_scaling'),
                     'batch_by_n': batch.pop('batch_by_n'),
-                    'single_run': single, 'batch': batch,  # targets, met, wall times
+                    'single_run': single, 'batch': batch, 'per_sample': per_sample,
+                    'thread_scaling': scaling,  # targets, met, the parts
                 }
+                results['startup'] = bench_startup(repeats=args.repeats)
+                results['dask'] = bench_dask(n=200, workers=2, duration_s=1.0,
+                                             repeats=args.repeats)['dask']
             elif name == 'recording':
                 results['recording'] = bench_recording(repeats=args.repeats)
             print(f'[dz-bench] {name}: {time.monotonic() - t:.1f} s', file=sys.stderr, flush=True)
