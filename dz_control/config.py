@@ -251,6 +251,30 @@ class ControlLaw:
         """Reset the controller's internal state."""
         self.controller.reset()
 
+    def compute_values(self, t: float, position: np.ndarray, velocity: np.ndarray,
+                       dt: float) -> list[float]:
+        """One sample as a flat list: ``[voltage (V), effort u, x_d, x_d', error]`` then the
+        controller's signals in :attr:`signals_names` order (the nodes' fast path).
+
+        Raises:
+            ParameterError: when the measurement has fewer positions than the law reads.
+        """
+        position = np.asarray(position, dtype=float)
+        velocity = np.asarray(velocity, dtype=float)
+        if not self.compiled:
+            ref = self.reference.sample(t)
+            u = float(self.controller.step(MeasuredState(t, position, velocity), ref, dt))
+            v = float(apply_inverse(self.inverse, u, self._estimate, self._k_dz))
+            error = float(position[self.regulated_joint] - ref.position)
+            signals = self.controller.signals()
+            self._names = tuple(signals)
+            return [v, u, ref.position, ref.velocity, error, *map(float, signals.values())]
+        if control_step(self.cc, self.cs, float(t), position, velocity, float(dt),
+                        self.out) & STATUS_LAYOUT:
+            raise ParameterError(f'controller {self.controller.name}: the measurement has '
+                                 f'{len(position)} positions, fewer than the law reads')
+        return self.out.tolist()
+
     def compute(self, t: float, position: np.ndarray, velocity: np.ndarray,
                 dt: float) -> ControlOutput:
         """Run one sample: reference, controller, inverse.
@@ -261,27 +285,15 @@ class ControlLaw:
             velocity: Measured joint velocities.
             dt: Sample period (s).
         """
-        position = np.asarray(position, dtype=float)
-        velocity = np.asarray(velocity, dtype=float)
-        if not self.compiled:
-            ref = self.reference.sample(t)
-            u = float(self.controller.step(MeasuredState(t, position, velocity), ref, dt))
-            v = float(apply_inverse(self.inverse, u, self._estimate, self._k_dz))
-            error = float(position[self.regulated_joint] - ref.position)
-            return ControlOutput(voltage=v, effort=u, reference=ref, error=error,
-                                 signals=self.controller.signals())
-        if control_step(self.cc, self.cs, float(t), position, velocity, float(dt),
-                        self.out) & STATUS_LAYOUT:
-            raise ParameterError(f'controller {self.controller.name}: the measurement has '
-                                 f'{len(position)} positions, fewer than the law reads')
-        o = self.out.tolist()
+        o = self.compute_values(t, position, velocity, dt)
         return ControlOutput(voltage=o[0], effort=o[1],
                              reference=ReferenceSample(o[2], o[3], math.nan), error=o[4],
                              signals=dict(zip(self._names, o[5:])))
 
     @property
     def signals_names(self) -> tuple[str, ...]:
-        """The names of the compiled law's signals, in output order."""
+        """The names of the law's signals, in output order (a Python controller's: those of
+        its last step)."""
         return self._names
 
     def signals(self) -> dict[str, float]:

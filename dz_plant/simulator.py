@@ -168,17 +168,23 @@ class PlantSimulator:
     def torque_noise(self) -> float:
         """The next torque-sensor noise draw (N m or N); 0 without noise."""
         noise = self.sensors.torque_noise_std
-        return self._rng.normal(0.0, noise) if noise > 0.0 else 0.0
+        return float(self._rng.normal(0.0, noise)) if noise > 0.0 else 0.0
+
+    def readings(self) -> tuple[int, list[float], list[float], list[float]]:
+        """``(k, positions, velocities, efforts)`` of the current sample as lists: what the
+        node publishes (the torque sensor, noise included, on the actuated joint)."""
+        s, o, nj = self.s, _k.S_HEADER + self._nx, self._nj
+        effort = [0.0] * nj
+        effort[self.model.actuated_joint] = float(s[_k.S_EFFORT]) + self.torque_noise()
+        return int(s[_k.S_STEP]), s[o:o + nj].tolist(), s[o + nj:o + 2 * nj].tolist(), effort
 
     def measure(self) -> Measurement:
         """The sensors' reading at the current sample."""
-        s, nx, nj = self.s, self._nx, self._nj
-        o = _k.S_HEADER + nx
-        effort = np.zeros(nj)
-        effort[self.model.actuated_joint] = s[_k.S_EFFORT] + self.torque_noise()
-        return Measurement(step=self.step_index, t=self.t, position=s[o:o + nj].copy(),
-                           velocity=s[o + nj:o + 2 * nj].copy(), effort=effort,
-                           voltage=float(s[_k.S_VOLTAGE]), saturated=bool(s[_k.S_SATURATED]))
+        step, position, velocity, effort = self.readings()
+        return Measurement(step=step, t=step * self.dt, position=np.array(position),
+                           velocity=np.array(velocity), effort=np.array(effort),
+                           voltage=float(self.s[_k.S_VOLTAGE]),
+                           saturated=bool(self.s[_k.S_SATURATED]))
 
     def step(self, command_v: float, enabled: bool = True) -> None:
         """Apply ``command_v`` (V) through the DAC over one period and advance to the next sample.

@@ -113,19 +113,19 @@ class ControllerNode(SchemaNode):
             # (with any joint prefix), at the index the nominal model gives.
             index = self.law.controller.model.actuated_joint if self.law.controller.model else 0
             self.actuated_name = msg.name[index] if len(msg.name) > index else ''
-        out = self.law.compute(ns * 1e-9, msg.position, msg.velocity, dt_ns * 1e-9)
+        # [voltage, effort, x_d, x_d', error, *signals] (ControlLaw.compute_values)
+        out = self.law.compute_values(ns * 1e-9, msg.position, msg.velocity, dt_ns * 1e-9)
         cmd = self._cmd
         cmd.header.stamp = msg.header.stamp
         cmd.name = [self.actuated_name]
-        cmd.effort = [out.voltage]
+        cmd.effort = [out[0]]
         self._cmd_pub.publish(cmd)
         self.answered += 1
         a = self._analysis
         a.header.stamp = msg.header.stamp
         if not a.name:
-            a.name = analysis_names(out.signals)
-        a.position = [out.reference.position, out.reference.velocity, out.error, out.effort,
-                      out.voltage] + [float(v) for v in out.signals.values()]
+            a.name = analysis_names(dict.fromkeys(self.law.signals_names))
+        a.position = [out[2], out[3], out[4], out[1], out[0], *out[5:]]
         self._analysis_pub.publish(a)
 
     def _watchdog(self) -> None:

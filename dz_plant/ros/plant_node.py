@@ -146,19 +146,16 @@ class PlantNode(SchemaNode):
 
     # -- publishing -----------------------------------------------------------------------
     def _publish_state(self) -> None:
-        m = self.sim.measure()
         msg = self._msg
-        ns_to_stamp(m.step * self.period_ns, msg.header.stamp)
-        msg.position = m.position.tolist()
-        msg.velocity = m.velocity.tolist()
-        msg.effort = m.effort.tolist()
-        self._publish_wall_ns[m.step] = time.monotonic_ns()
+        step, msg.position, msg.velocity, msg.effort = self.sim.readings()
+        ns_to_stamp(step * self.period_ns, msg.header.stamp)
+        self._publish_wall_ns[step] = time.monotonic_ns()
         if len(self._publish_wall_ns) > 4096:
             for k in sorted(self._publish_wall_ns)[:2048]:
                 del self._publish_wall_ns[k]
         if self._clock_pub is not None:
             clock = Clock()
-            ns_to_stamp(m.step * self.period_ns, clock.clock)
+            ns_to_stamp(step * self.period_ns, clock.clock)
             self._clock_pub.publish(clock)
         self._state_pub.publish(msg)
 
