@@ -50,7 +50,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dz_control.controllers.base import Controller, MeasuredState
+from dz_control.controllers.base import KernelController, MeasuredState
 from dz_control.reference import ReferenceSample
 from dz_plant.errors import ParameterError
 from dz_control.kernels import adaptive as _k
@@ -146,7 +146,7 @@ def project(theta: ArrayLike, update: ArrayLike, lo: ArrayLike,
     return np.vectorize(_k.project, otypes=[float])(theta, update, lo, hi)
 
 
-class AdaptiveRobust(Controller):
+class AdaptiveRobust(KernelController):
     """ARC/AFRC of paper 002; ``fuzzy`` selects the fuzzy term ``u_f`` (see module docstring).
 
     The law is the kernel :func:`dz_control.kernels.adaptive.adaptive_step`; the estimates live
@@ -157,13 +157,13 @@ class AdaptiveRobust(Controller):
     name: ClassVar[str] = 'afrc'
     params_type: ClassVar[type] = AdaptiveRobustGains
     fuzzy: ClassVar[bool] = True
+    #: ``theta_hat_1..3``, ``lambda_hat``, ``z``, ``u_a``, ``u_f``, ``u_r``.
+    signal_names: ClassVar[tuple[str, ...]] = _k.SIGNALS
     params: AdaptiveRobustGains
 
     def __init__(self, params: Any | None = None, model: Any | None = None) -> None:
         #: The kernel's state block: ``theta_hat`` (3), ``lambda_hat``, work area.
         self.state = np.zeros(AS_SIZE)
-        self._sig = np.zeros(len(_k.SIGNALS))
-        self._stepped = False
         super().__init__(params, model)
 
     @property
@@ -216,11 +216,6 @@ class AdaptiveRobust(Controller):
         self._stepped = True
         return float(u)
 
-    def signals(self) -> dict[str, float]:
-        """``theta_hat_1..3``, ``lambda_hat``, ``z``, ``u_a``, ``u_f``, ``u_r`` of the last step."""
-        if not self._stepped:
-            return {}
-        return dict(zip(_k.SIGNALS, self._sig.tolist()))
 
 
 class AFRC(AdaptiveRobust):

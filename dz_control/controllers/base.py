@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from dz_control.reference import ReferenceSample
 from dz_plant.models.base import PlantModel, validate_params
 
-__all__ = ['Controller', 'MeasuredState']
+__all__ = ['Controller', 'KernelController', 'MeasuredState']
 
 
 @dataclass(frozen=True)
@@ -69,3 +69,21 @@ class Controller(ABC):
         """Replace the gains at run time (validated), keeping the adaptive state."""
         validate_params(params, prefix='gains')
         self.params = params
+
+
+class KernelController(Controller):
+    """A controller whose step is a kernel writing its signals into :attr:`_sig`, in the order
+    of :attr:`signal_names`."""
+
+    signal_names: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, params: Any | None = None, model: PlantModel | None = None) -> None:
+        self._sig = np.zeros(len(self.signal_names))
+        self._stepped = False
+        super().__init__(params, model)
+
+    def signals(self) -> dict[str, float]:
+        """The signals of the last step (none before the first)."""
+        if not self._stepped:
+            return {}
+        return dict(zip(self.signal_names, self._sig.tolist()))

@@ -30,7 +30,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from dz_control.controllers.base import Controller, MeasuredState
+from dz_control.controllers.base import KernelController, MeasuredState
 from dz_control.reference import ReferenceSample
 from dz_control.kernels import pd as _k
 from dz_control.kernels.pack import pd_block
@@ -87,8 +87,11 @@ def pd_law(error: Any, error_rate: Any, k_p: Any, k_d: Any, model_term: Any,
             'sign_term': sign_term}
 
 
-class _PendulumPD(Controller):
+class _PendulumPD(KernelController):
     """Shared step of the two PD variants (the kernel :func:`dz_control.kernels.pd.pd_step`)."""
+
+    #: Angle error and rate error, ``u``, and the P, D, model and sign terms.
+    signal_names: ClassVar[tuple[str, ...]] = _k.SIGNALS
 
     def __init__(self, params: Any | None = None, model: PlantModel | None = None) -> None:
         if not isinstance(model, PendulumModel):
@@ -99,8 +102,6 @@ class _PendulumPD(Controller):
         self.pendulum: PendulumModel = model
         self.actuated = model.actuated_joint
         self.regulated = 1 - model.actuated_joint
-        self._sig = np.zeros(len(_k.SIGNALS))
-        self._stepped = False
         super().__init__(params, model)
 
     @property
@@ -126,11 +127,6 @@ class _PendulumPD(Controller):
         self._stepped = True
         return float(u)
 
-    def signals(self) -> dict[str, float]:
-        """Angle error and rate error, ``u``, and the P, D, model and sign terms."""
-        if not self._stepped:
-            return {}
-        return dict(zip(_k.SIGNALS, self._sig.tolist()))
 
 
 class PDGravity(_PendulumPD):

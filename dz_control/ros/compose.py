@@ -20,7 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,7 +46,7 @@ from dz_plant.ros.plant_node import PlantNode
 from dz_plant.ros.qos import STATE_QOS
 
 __all__ = ['SUMMARY_KEYS', 'RunResult', 'identify_deadzone', 'parse_diagnostics',
-           'run_scenario', 'write_params_file']
+           'run_scenario', 'stop_processes', 'write_params_file']
 
 SUMMARY_KEYS = ('tracking_rmse', 'max_error', 'control_rmse', 'tv_command', 'late', 'rejected')
 
@@ -79,6 +79,20 @@ def write_params_file(path: Path, sections: dict[str, dict[str, Any]]) -> None:
     path.write_text(yaml.safe_dump(data, sort_keys=False))
 
 
+def stop_processes(procs: Iterable[subprocess.Popen[Any]], timeout_s: float) -> None:
+    """SIGINT every process still running, wait ``timeout_s`` for each, kill the ones hung."""
+    procs = list(procs)
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    for proc in procs:
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
 class _ProcessLoop:
     """Plant and controller as two processes (``python -m`` of their executables)."""
 
@@ -100,15 +114,7 @@ class _ProcessLoop:
         return ' | '.join(f.read().strip().splitlines()[-lines:])
 
     def close(self) -> None:
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        for proc in self.procs.values():
-            try:
-                proc.wait(timeout=5.0)
-            except Exception:  # noqa: BLE001 - last resort on a hung child
-                proc.kill()
-                proc.wait()
+        stop_processes(self.procs.values(), timeout_s=5.0)
         for f in self._logs.values():
             f.close()
 

@@ -3,7 +3,6 @@ CPU, the lockstep plant against a trivial responder, and a recorder under a publ
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -22,7 +21,7 @@ from sensor_msgs.msg import JointState
 from dz_control.bag import BagReader
 from dz_control.errors import RunError
 from dz_control.procfs import cpu_seconds, rss_mb
-from dz_control.ros.compose import parse_diagnostics, write_params_file
+from dz_control.ros.compose import parse_diagnostics, stop_processes, write_params_file
 from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_plant.ros.plant_node import PlantNode
 from dz_plant.ros.qos import STATE_QOS, ns_to_stamp
@@ -76,14 +75,7 @@ def realtime_once(sections: dict[str, dict[str, Any]], workdir: Path) -> dict[st
         while not final and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.1)
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs.values():
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_processes(procs.values(), timeout_s=10.0)
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     if not final:
@@ -187,11 +179,7 @@ def recording_once(rate_hz: float, seconds: float, workdir: Path) -> tuple[int, 
             pub.wait_for_all_acked(Duration(seconds=5))
         time.sleep(0.5)
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_processes([proc], timeout_s=30.0)
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     got = sum(1 for _ in BagReader(bag).messages())
