@@ -15,6 +15,8 @@ $(STAMP): requirements.txt requirements-dev.txt constraints.txt setup.py package
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -r requirements-dev.txt -c constraints.txt
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	# Compile the kernels into the on-disk cache once (tens of seconds on a fresh install).
+	$(BIN)/python -c 'from dz_control.warmup import warm_up; warm_up()'
 	touch $@
 
 venv: $(STAMP)

@@ -74,6 +74,15 @@ def spin_until(executor: Any, predicate: Callable[[], bool], timeout_s: float) -
     return True
 
 
+def pytest_sessionstart(session: Any) -> None:
+    """Compile (or load) the kernels once before any test, so that no test's timeout (a node
+    process that must come up within seconds) pays a fresh install's compile."""
+    from dz_control.warmup import warm_up
+    seconds = warm_up()
+    if seconds > 5.0:
+        print(f'\ndz_servo: kernels compiled in {seconds:.0f} s (cached from now on)')
+
+
 def pytest_collection_modifyitems(config: Any, items: list[Any]) -> None:
     """Tests marked ``realtime`` judge a shared VM's wall clock, which stalls for tens of ms
     at times (see dz-bench's platform baseline): one rerun absorbs a host stall; failing twice
