@@ -13,13 +13,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dz_control.kernels import inverse as _k
 from dz_control.kernels.inverse import INVERSE_IDS
 from dz_plant.errors import ParameterError
+from dz_plant.kernels.jit import lazy_ufunc
 
 __all__ = ['INVERSE_KINDS', 'DeadZoneEstimate', 'apply_inverse', 'nonsmooth_inverse',
            'smooth_inverse']
@@ -84,18 +84,17 @@ def apply_inverse(kind: str, u: ArrayLike, estimate: DeadZoneEstimate,
     return _apply(INVERSE_IDS[kind], u, e.m_p, e.b_p, e.m_n, e.b_n, k_dz)
 
 
-@numba.vectorize(['float64(float64, float64, float64, float64, float64)'], cache=True)
+@lazy_ufunc(['float64(float64, float64, float64, float64, float64)'])
 def _nonsmooth(u: float, m_p: float, b_p: float, m_n: float, b_n: float) -> float:
     return _k.nonsmooth_inverse(u, m_p, b_p, m_n, b_n)
 
 
-@numba.vectorize(['float64(float64, float64, float64, float64, float64, float64)'], cache=True)
+@lazy_ufunc(['float64(float64, float64, float64, float64, float64, float64)'])
 def _smooth(u: float, m_p: float, b_p: float, m_n: float, b_n: float, k_dz: float) -> float:
     return _k.smooth_inverse(u, m_p, b_p, m_n, b_n, k_dz)
 
 
-@numba.vectorize(['float64(int64, float64, float64, float64, float64, float64, float64)'],
-                 cache=True)
+@lazy_ufunc(['float64(int64, float64, float64, float64, float64, float64, float64)'])
 def _apply(kind: int, u: float, m_p: float, b_p: float, m_n: float, b_n: float,
            k_dz: float) -> float:
     return _k.apply_inverse(kind, u, m_p, b_p, m_n, b_n, k_dz)

@@ -22,18 +22,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dz_plant.errors import ParameterError
 from dz_plant.kernels import deadzone as _k
 from dz_plant.kernels.deadzone import deadzone_at_rows, deadzone_parameters_rows
+from dz_plant.kernels.jit import lazy_ufunc
 
 __all__ = ['DeadZone', 'deadzone_output', 'from_paper001']
 
 
-@numba.vectorize(['float64(float64, float64, float64, float64, float64)'], cache=True)
+@lazy_ufunc(['float64(float64, float64, float64, float64, float64)'])
 def _deadzone_ufunc(v: float, m_p: float, b_p: float, m_n: float, b_n: float) -> float:
     return _k.deadzone_output(v, m_p, b_p, m_n, b_n)
 

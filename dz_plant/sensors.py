@@ -15,18 +15,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dz_plant.errors import ParameterError
 from dz_plant.kernels import sensors as _k
+from dz_plant.kernels.jit import lazy_ufunc
 from dz_plant.kernels.sensors import dac_convert_rows
 
 __all__ = ['SensorConfig', 'Dac', 'quantize']
 
 
-@numba.vectorize(['float64(float64, float64)'], cache=True)
+@lazy_ufunc(['float64(float64, float64)'])
 def _quantize_ufunc(x: float, quantum: float) -> float:
     return _k.quantize(x, quantum)
 

@@ -29,7 +29,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, TypeVar
 
-__all__ = ['CACHE_DIR', 'inline_kernel', 'kernel', 'parallel_kernel']
+__all__ = ['CACHE_DIR', 'inline_kernel', 'kernel', 'lazy_ufunc', 'parallel_kernel']
 
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 F = TypeVar('F', bound=Callable[..., Any])
@@ -92,3 +92,23 @@ def parallel_kernel(fn: F) -> F:
     """:func:`kernel` whose ``numba.prange`` loops run on the machine's cores (the batch
     engine's loop over runs)."""
     return numba.njit(cache=True, nogil=True, error_model='numpy', parallel=True)(fn)
+
+
+def lazy_ufunc(signatures: list[str]) -> Callable[[F], Callable[..., Any]]:
+    """A NumPy ufunc of a scalar kernel, built (compiled or loaded from the cache) on first use.
+
+    ``numba.vectorize`` with signatures compiles when the module is imported; the broadcast
+    forms serve tests and analysis, not the nodes, so a node process would pay for them at
+    start-up (measured: about 0.15 s each of the node's 1.1 s warm start).
+    """
+    def wrap(fn: F) -> Callable[..., Any]:
+        built: list[Any] = []
+
+        def ufunc(*args: Any) -> Any:
+            if not built:
+                built.append(numba.vectorize(signatures, cache=True)(fn))
+            return built[0](*args)
+        ufunc.__doc__ = fn.__doc__
+        ufunc.__name__ = fn.__name__
+        return ufunc
+    return wrap

@@ -41,7 +41,8 @@ from dz_control.ros.compose import run_scenario
 from dz_control.ros.probes import lockstep_trivial_once, realtime_once, recording_once
 from dz_control.scenario import apply_overrides, load_scenario
 from dz_control.distributed import bench_dask
-from dz_control.tools.bench.offline import (bench_batch, bench_per_sample, bench_single_run,
+from dz_control.tools.bench.offline import (bench_batch, bench_per_sample,
+                                            bench_python_controller, bench_single_run,
                                             bench_startup, bench_thread_scaling)
 from dz_plant.errors import DzServoError
 from dz_plant.rt import set_realtime_priority
@@ -249,6 +250,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 batch = bench_batch(ns=(1, 100, 1000), repeats=args.repeats)
                 per_sample = bench_per_sample(repeats=args.repeats)
                 scaling = bench_thread_scaling(repeats=args.repeats)
+                python_law = bench_python_controller(repeats=args.repeats)
                 results['offline'] = {
                     'single_run_realtime_factor': single.pop('single_run_realtime_factor'),
                     'per_sample_us': per_sample.pop('per_sample_us'),
@@ -257,6 +259,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     'batch_by_n': batch.pop('batch_by_n'),
                     'single_run': single, 'batch': batch, 'per_sample': per_sample,
                     'thread_scaling': scaling,  # targets, met, the parts
+                    'python_controller_realtime_factor':
+                        python_law['python_controller_realtime_factor'],
                 }
                 results['startup'] = bench_startup(repeats=args.repeats)
                 results['dask'] = bench_dask(n=200, workers=2, duration_s=1.0,

@@ -30,22 +30,27 @@ import tempfile
 import time
 import timeit
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numba
 import numpy as np
 
 from dz_control.batch import simulate_batch
-from dz_control.config import build_control_law
+from dz_control.config import ControlLaw, build_control_law
+from dz_control.controllers.base import Controller, MeasuredState
+from dz_control.inverse import DeadZoneEstimate
 from dz_control.kernels.control import control_step
 from dz_control.fileio import write_json_atomic
 from dz_control.sweep import PRESETS, Distribution, nominal_value
 from dz_control.scenario import load_scenario
-from dz_control.simulate import simulate
+from dz_control.reference import MultiSine, ReferenceSample
+from dz_control.simulate import closed_loop, simulate
 from dz_plant.config import build_plant
 from dz_plant.kernels.plant import plant_step
 
 __all__ = ['BATCH_TARGET', 'SINGLE_RUN_TARGET', 'bench_batch', 'bench_per_sample',
+           'bench_python_controller',
            'bench_single_run', 'bench_startup', 'bench_thread_scaling', 'main']
 
 #: Targets: real-time factor of one run, run-seconds per second of a batch of 1000 on 2 cores,
@@ -61,6 +66,43 @@ def _spread(values: Sequence[float]) -> dict[str, Any]:
     return {'median': float(statistics.median(values)), 'min': float(min(values)),
             'max': float(max(values)), 'repeats': len(values),
             'values': [float(v) for v in values]}
+
+
+@dataclass(frozen=True)
+class _PythonPDGains:
+    k_p: float = 50.0
+    k_d: float = 2.0
+
+
+class _PythonPD(Controller):
+    """A plain-Python controller (what a user's plug-in is): PD on the PMSM's angle error."""
+
+    name = 'python_pd'
+    params_type = _PythonPDGains
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> float:
+        return (-self.params.k_p * (state.position[0] - ref.position)
+                - self.params.k_d * (state.velocity[0] - ref.velocity))
+
+
+def bench_python_controller(repeats: int = 3, duration_s: float = 2.0) -> dict[str, Any]:
+    """Real-time factor of a PMSM run whose controller is written in Python (it runs sample by
+    sample; the plant, reference and inverse stay compiled), beside the compiled AFRC's."""
+    sections = load_scenario('pmsm')
+    factors = []
+    for r in range(repeats + 1):  # the first run loads the wrappers' kernels, untimed
+        _, sim = build_plant(sections['plant'])
+        law = ControlLaw(_PythonPD(None, sim.model), 'smooth', DeadZoneEstimate(), 100.0,
+                         MultiSine())
+        samples = int(round(duration_s / sim.dt))
+        start = time.perf_counter()
+        closed_loop(sim, law, samples if r else 10)
+        if r:
+            factors.append(duration_s / (time.perf_counter() - start))
+    return {'python_controller_realtime_factor': _spread(factors), 'duration_s': duration_s}
 
 
 def bench_per_sample(repeats: int = 3, calls: int = 20000) -> dict[str, Any]:
