@@ -7,10 +7,13 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = ['STATE_QOS', 'ns_to_stamp', 'stamp_to_ns']
 
-#: QoS of joint_states and drive/command: reliable, so lockstep never loses a step, and 1 s deep:
-#: with a history of 100 (50 ms at 2 kHz) a recorder in another process lost 0.3-1.2% of the
-#: samples on this loaded 2-core host (acknowledgements came later than 50 ms); 2000 lost none.
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+#: QoS of joint_states and drive/command: reliable, so lockstep never loses a step, and deep
+#: enough for a recorder that falls behind for a while: with a history of 100 (50 ms at 2 kHz)
+#: a recorder in another process lost 0.3-1.2% of the samples on this loaded 2-core host
+#: (acknowledgements came later than 50 ms) and 2000 lost none at 3,000 lockstep steps/s; with
+#: the compiled core lockstep runs at 8,000 steps/s, where 2000 samples are 0.25 s and a fresh
+#: clone's test run under load lost 64 of 20,000: 10,000 keeps 1.2 s at that rate.
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                        reliability=ReliabilityPolicy.RELIABLE)
 
 

@@ -16,7 +16,7 @@ from dz_control.ros.compose import run_scenario
 from dz_control.scenario import scenario_path
 from dz_control.tools.reproduce.cases import Case, case_sections
 from dz_control.tools.reproduce.measures import metrics_for
-from dz_plant.errors import ParameterError
+from dz_control.errors import RecordingError
 
 __all__ = ['run_case']
 
@@ -40,7 +40,7 @@ def run_case(case: Case, bag: Path, *, sections: dict[str, dict[str, Any]] | Non
     result = run_scenario(case.name, copy.deepcopy(sections), out_dir=bag, record=True,
                           param_files=[scenario_path(case.scenario), *param_files])
     if result.summary.get('recording_loss'):
-        raise ParameterError(f'{case.name}: the recorder lost messages '
+        raise RecordingError(f'{case.name}: the recorder lost messages '
                              f'({result.summary["recording_loss"]})')
     run = load_run(bag)
     figures = metrics_for(case, run, sections)
