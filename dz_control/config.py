@@ -27,7 +27,7 @@ import numpy as np
 
 from dz_control.controllers import CONTROLLER_NAMES, Controller, MeasuredState, controller_class
 from dz_control.kernels.control import CONTROLLER_IDS, CS_SIZE, STATUS_LAYOUT, control_step
-from dz_control.kernels.pack import new_output, pack_control, signal_names
+from dz_control.packing import new_output, pack_control, signal_names
 from dz_control.inverse import INVERSE_KINDS, DeadZoneEstimate, apply_inverse
 from dz_control.reference import MultiSine, ReferenceSample, SetPoint, make_reference
 from dz_plant.config import ParamSpec, resolve

@@ -55,7 +55,7 @@ from dz_control.reference import ReferenceSample
 from dz_plant.errors import ParameterError
 from dz_control.kernels import adaptive as _k
 from dz_control.kernels.adaptive import AS_LAMBDA, AS_SIZE, AS_THETA, FUZZY_N, FUZZY_SCALE, FUZZY_WIDTH
-from dz_control.kernels.pack import adaptive_block
+from dz_control.packing import adaptive_block
 from dz_plant.models.base import validate_params
 
 __all__ = ['AFRC', 'ARC', 'AdaptiveRobust', 'AdaptiveRobustGains', 'FUZZY_CENTERS',

@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from dz_control.controllers.base import KernelController, MeasuredState
 from dz_control.reference import ReferenceSample
 from dz_control.kernels import pd as _k
-from dz_control.kernels.pack import pd_block
+from dz_control.packing import pd_block
 from dz_plant.errors import ParameterError
 from dz_plant.models.base import PlantModel
 from dz_plant.models.pendulum import PendulumModel

@@ -11,7 +11,7 @@ the two agree bit for bit where the C library allows (``test/unit/test_control_k
   :mod:`~dz_control.kernels.adaptive`: one sample of each control law;
 * :mod:`~dz_control.kernels.control`: :func:`~dz_control.kernels.control.control_step`, one
   sample of :class:`~dz_control.config.ControlLaw` on three flat blocks;
-* :mod:`~dz_control.kernels.pack` (plain Python): the blocks built from the existing objects;
+* :mod:`~dz_control.packing` (plain Python): the blocks built from the existing objects;
 * :mod:`~dz_control.kernels.npops`: the NumPy/BLAS/CPython primitives reproduced exactly.
 
 No module here imports rclpy or the Python controllers.

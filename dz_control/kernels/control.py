@@ -26,7 +26,7 @@ blocks are flat and dispatch is by integer id):
   unused (zeros) by the stateless laws;
 * ``out``, float64, shape ``(OUT_HEADER + n_signals,)``: ``[voltage (V), effort u (N m or N),
   x_d, x_d', error]``, then the controller's signals in the order its ``signals()`` dict
-  lists them (:func:`dz_control.kernels.pack.signal_names`).
+  lists them (:func:`dz_control.packing.signal_names`).
 
 :func:`control_step` returns a status: :data:`STATUS_OK`, or the sum of
 :data:`STATUS_EFFORT` (the effort or the voltage is not finite) and :data:`STATUS_STATE` (an

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from dz_control.kernels import control as kc
-from dz_control.kernels.pack import new_output, pack_control, reset_state
+from dz_control.packing import new_output, pack_control, reset_state
 from dz_control.config import build_control_law
 from dz_control.metrics import summarize
 from dz_control.scenario import load_scenario, select_controller

@@ -1,4 +1,5 @@
-"""Building the control kernels' blocks from the existing objects (plain Python).
+"""The control kernels' blocks built from the Python objects (gains dataclasses, models, the
+reference, the estimates): plain Python, a layer above :mod:`dz_control.kernels`.
 
 :func:`pack_control` turns a :class:`~dz_control.config.ControlLaw` (its ``controller`` with
 ``params`` and ``model``, ``inverse``, ``estimate``, ``k_dz``, ``reference``,
