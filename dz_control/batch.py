@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dz_control.config import ControlLaw, build_control_law
+from dz_control.kernels.metrics import SUMMARY
 from dz_control.kernels.loop import BASE_COLUMNS, DIVERGED, PLANT_FAILED, closed_loops
 from dz_control.metrics import summarize
 from dz_control.simulate import Trace, closed_loop, noise, record_width, trace_from_record
@@ -43,8 +44,7 @@ from dz_plant.simulator import PlantSimulator
 __all__ = ['FIXED', 'METRIC_KEYS', 'BatchResult', 'simulate_batch']
 
 #: Per-run figures of :class:`BatchResult.metrics` (as :func:`dz_control.metrics.summarize`).
-METRIC_KEYS = ('tracking_rmse', 'max_error', 'final_error', 'control_rmse', 'tv_command',
-               'chattering')
+METRIC_KEYS = SUMMARY
 
 #: Parameters a batch cannot vary per run: they change the length or the kind of a run.
 FIXED = ('plant.rate_hz', 'plant.model', 'plant.clock_mode', 'plant.initial_state',
@@ -180,15 +180,15 @@ def simulate_batch(plant_params: Mapping[str, Any], controller_params: Mapping[s
     rows: dict[str, list[NDArray[np.float64]]] = {k: [] for k in _TRACE_KEYS}
     start = time.perf_counter()
     for lo in range(0, count, GROUP):
-        for i, trace in enumerate(_group_traces(runs[lo:lo + GROUP], samples, traces), lo):
-            diverged[i] = trace.diverged
-            if not trace.diverged:
-                for key, value in summarize(trace.error, trace.effort, trace.voltage,
-                                            dt).items():
-                    metrics[key][i] = value
+        group = runs[lo:lo + GROUP]
+        traced, figures = _run_group(group, samples, traces)
+        for i in range(len(group)):
+            diverged[lo + i] = traced[i].diverged
+            for j, key in enumerate(METRIC_KEYS):
+                metrics[key][lo + i] = figures[i, j]
             if traces:
                 for key in _TRACE_KEYS:
-                    series = getattr(trace, key)
+                    series = getattr(traced[i], key)
                     full = np.full((samples,) + series.shape[1:], np.nan)
                     full[:len(series)] = series
                     rows[key].append(full)
@@ -200,37 +200,42 @@ def simulate_batch(plant_params: Mapping[str, Any], controller_params: Mapping[s
                        samples=samples, duration_s=samples * dt, traces=trace_out)
 
 
-def _group_traces(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int,
-                  traces: bool) -> list[Trace]:
-    """The traces of a group of runs: compiled runs in parallel, each with the compiled loop
-    (only the error, effort and voltage are recorded unless ``traces``), a run with a
-    controller written in Python through :func:`~dz_control.simulate.closed_loop`."""
+def _run_group(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int,
+               traces: bool) -> tuple[list[Trace], NDArray[np.float64]]:
+    """The traces and the figures (``(runs, len(METRIC_KEYS))``, NaN for a diverged run) of a
+    group of runs: compiled runs in parallel, each with the compiled loop and its figures on
+    the same core (only the error, effort and voltage are recorded unless ``traces``); runs
+    with a controller written in Python through :func:`~dz_control.simulate.closed_loop`."""
+    n = len(runs)
     if not all(law.compiled for _, law in runs) or len({(s.c.size, s.buf.shape, l.cc.size)
                                                          for s, l in runs}) != 1:
-        return [closed_loop(sim, law, samples) for sim, law in runs]
+        traced = [closed_loop(sim, law, samples) for sim, law in runs]
+        figures = np.full((n, len(METRIC_KEYS)), np.nan)
+        for i, (trace, (sim, _)) in enumerate(zip(traced, runs)):
+            if not trace.diverged:
+                got = summarize(trace.error, trace.effort, trace.voltage, sim.dt)
+                figures[i] = [got[k] for k in METRIC_KEYS]
+        return traced, figures
     sim0, law0 = runs[0]
     width = record_width(sim0, law0) if traces else len(BASE_COLUMNS)
-    n = len(runs)
     rec = np.empty((n, samples, width))
     done = np.zeros(n, dtype=np.int64)
     status = np.zeros(n, dtype=np.int64)
+    figures = np.empty((n, len(METRIC_KEYS)))
     # The noise only enters the torque reading, which no controller reads: drawn for traces.
     noise_rows = np.stack([noise(sim, samples) if traces else np.zeros(samples)
                            for sim, _ in runs])
     closed_loops(np.stack([s.c for s, _ in runs]), np.stack([s.s for s, _ in runs]),
                  np.stack([s.buf for s, _ in runs]), np.stack([l.cc for _, l in runs]),
                  np.stack([l.cs for _, l in runs]), np.stack([l.out for _, l in runs]),
-                 noise_rows, rec, done, status)
+                 noise_rows, rec, done, status, figures)
+    if np.any(status == PLANT_FAILED):
+        raise RuntimeError('plant kernel: the delay history does not hold x(t - tau)')
     if traces:
         return [trace_from_record(sim, law, rec[i], int(done[i]), int(status[i]))
-                for i, (sim, law) in enumerate(runs)]
-    out = []
-    for i in range(n):
-        if status[i] == PLANT_FAILED:
-            raise RuntimeError('plant kernel: the delay history does not hold x(t - tau)')
-        r = rec[i, :done[i]]
-        out.append(Trace(t=np.empty(0), position=np.empty((0, 0)), velocity=np.empty((0, 0)),
-                         true_state=np.empty((0, 0)), reference=np.empty(0), error=r[:, 0],
-                         effort=r[:, 1], voltage=r[:, 2], applied_voltage=np.empty(0),
-                         torque=np.empty(0), signals={}, diverged=status[i] == DIVERGED))
-    return out
+                for i, (sim, law) in enumerate(runs)], figures
+    empty = np.empty(0)
+    return [Trace(t=empty, position=empty, velocity=empty, true_state=empty, reference=empty,
+                  error=empty, effort=empty, voltage=empty, applied_voltage=empty,
+                  torque=empty, signals={}, diverged=bool(status[i] == DIVERGED))
+            for i in range(n)], figures

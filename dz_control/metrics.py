@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from dz_control.kernels import metrics as _k
+
 __all__ = ['HF_WINDOW_S', 'JUMP_V', 'chattering_index', 'held_rmse', 'hf_rms', 'jumps_per_s',
            'max_abs', 'rmse', 'sign_changes_per_s', 'summarize', 'total_variation']
 
@@ -30,33 +32,29 @@ JUMP_V = 0.05
 HF_WINDOW_S = 0.01
 
 
+def _series(x: ArrayLike) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float).ravel()
+
+
 def rmse(e: ArrayLike) -> float:
-    """Root mean square of the samples of ``e`` (eq. 27 on a uniform grid)."""
-    e = np.asarray(e, dtype=float)
-    return float(np.sqrt(np.mean(e * e))) if e.size else float('nan')
+    """Root mean square of the samples of ``e`` (eq. 27 on a uniform grid; the kernel
+    :func:`dz_control.kernels.metrics.rmse`)."""
+    return float(_k.rmse(_series(e)))
 
 
 def max_abs(e: ArrayLike) -> float:
     """Largest ``|e|``."""
-    e = np.asarray(e, dtype=float)
-    return float(np.max(np.abs(e))) if e.size else float('nan')
+    return float(_k.max_abs(_series(e)))
 
 
 def total_variation(v: ArrayLike) -> float:
     """``sum |v[k+1] - v[k]|``."""
-    v = np.asarray(v, dtype=float)
-    return float(np.sum(np.abs(np.diff(v)))) if v.size > 1 else 0.0
+    return float(_k.total_variation(_series(v)))
 
 
 def chattering_index(v: ArrayLike, dt: float) -> float:
     """Sign changes per second of the increments of ``v`` sampled every ``dt`` (s)."""
-    v = np.asarray(v, dtype=float)
-    if v.size < 3:
-        return 0.0
-    s = np.sign(np.diff(v))
-    s = s[s != 0.0]
-    changes = np.count_nonzero(s[1:] != s[:-1]) if s.size > 1 else 0
-    return float(changes / (dt * (v.size - 1)))
+    return float(_k.chattering_index(_series(v), float(dt)))
 
 
 def jumps_per_s(v: ArrayLike, dt: float, threshold: float = JUMP_V) -> float:
@@ -92,7 +90,7 @@ def hf_rms(x: ArrayLike, dt: float, window_s: float = HF_WINDOW_S) -> float:
     if x.size <= 2 * w:
         return float('nan')
     smooth = np.convolve(x, np.ones(w) / w, mode='same')
-    return float(np.sqrt(np.mean((x - smooth)[w:-w] ** 2)))
+    return rmse((x - smooth)[w:-w])
 
 
 def sign_changes_per_s(u: ArrayLike, dt: float) -> float:
@@ -113,7 +111,8 @@ def sign_changes_per_s(u: ArrayLike, dt: float) -> float:
 
 def summarize(error: ArrayLike, effort: ArrayLike, voltage: ArrayLike,
               dt: float) -> dict[str, float]:
-    """The run summary figures: tracking and control RMSE, errors, command variation.
+    """The run summary figures: tracking and control RMSE, errors, command variation (the
+    kernel :func:`dz_control.kernels.metrics.summarize`, which the batch engine runs per run).
 
     Args:
         error: Tracking error of the regulated joint per sample (rad or m).
@@ -121,15 +120,9 @@ def summarize(error: ArrayLike, effort: ArrayLike, voltage: ArrayLike,
         voltage: Command after the inverse per sample (V).
         dt: Sample period (s).
     """
-    error = np.asarray(error, dtype=float)
-    return {
-        'tracking_rmse': rmse(error),
-        'max_error': max_abs(error),
-        'final_error': float(abs(error[-1])) if error.size else float('nan'),
-        'control_rmse': rmse(effort),
-        'tv_command': total_variation(voltage),
-        'chattering': chattering_index(voltage, dt),
-    }
+    out = np.empty(len(_k.SUMMARY))
+    _k.summarize(_series(error), _series(effort), _series(voltage), float(dt), out)
+    return dict(zip(_k.SUMMARY, out.tolist()))
 
 
 def held_rmse(stamps: ArrayLike, e: ArrayLike, period_ns: int) -> float:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from dz_control.kernels.metrics import summarize
 from dz_control.kernels.control import (OUT_HEADER, O_EFFORT, O_ERROR, O_REFERENCE, O_VOLTAGE,
                                         STATUS_EFFORT, control_step)
 from dz_plant.kernels.jit import kernel, parallel_kernel
@@ -97,14 +98,22 @@ def closed_loop(c: np.ndarray, s: np.ndarray, buf: np.ndarray, cc: np.ndarray, c
 @parallel_kernel
 def closed_loops(c: np.ndarray, s: np.ndarray, buf: np.ndarray, cc: np.ndarray, cs: np.ndarray,
                  out: np.ndarray, noise: np.ndarray, rec: np.ndarray, done: np.ndarray,
-                 status: np.ndarray) -> None:
-    """:func:`closed_loop` for each run ``i`` (row ``i`` of every array), runs in parallel.
+                 status: np.ndarray, summaries: np.ndarray) -> None:
+    """:func:`closed_loop` for each run ``i`` (row ``i`` of every array), runs in parallel,
+    each followed by its figures (:func:`dz_control.kernels.metrics.summarize`).
 
     Args:
         c, s, buf, cc, cs, out, noise: The per-run arrays stacked on a leading run axis.
         rec: ``(runs, samples, columns)``.
         done, status: Receive each run's samples run and status.
+        summaries: ``(runs, 6)``: receives each run's figures, NaN for a run that did not
+            finish (diverged or failed).
     """
     for i in numba.prange(c.shape[0]):
         done[i], status[i] = closed_loop(c[i], s[i], buf[i], cc[i], cs[i], out[i], noise[i],
                                          rec[i])
+        if status[i] == 0:
+            r = rec[i, :done[i]]
+            summarize(r[:, 0], r[:, 1], r[:, 2], c[i, C_DT], summaries[i])
+        else:
+            summaries[i, :] = np.nan
