@@ -43,7 +43,8 @@ from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_plant.config import build_plant
 from dz_plant.errors import ParameterError
 from dz_plant.ros.plant_node import PlantNode
-from dz_plant.ros.qos import STATE_QOS
+from dz_plant.ros.cdr import JointStateLayout
+from dz_plant.ros.qos import STATE_QOS, stamp_to_ns
 
 __all__ = ['SUMMARY_KEYS', 'RunResult', 'identify_deadzone', 'parse_diagnostics',
            'run_scenario', 'stop_processes', 'write_params_file']
@@ -173,15 +174,29 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
         collector = Node('run_collector', context=context)
         nodes.append(collector)
 
-        def on_analysis(msg: JointState) -> None:
-            stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
-            for name, value in zip(msg.name, msg.position):
+        layout: list[JointStateLayout] = []
+
+        def on_analysis(data: bytes) -> None:
+            # Raw CDR read through the stream's layout (dz_plant.ros.cdr): deserializing the
+            # dozen-name message cost about 30 us per sample.
+            if layout and layout[0].matches(data):
+                stamps.append(layout[0].stamp_ns(data))
+                values = layout[0].values(data)[0]
+            else:
+                msg = JointStateLayout.decode(data)
+                layout[:] = [JointStateLayout(msg.name, len(msg.position))]
+                names[:] = list(msg.name)
+                stamps.append(stamp_to_ns(msg.header.stamp))
+                values = tuple(msg.position)
+            for name, value in zip(names, values):
                 samples.setdefault(name, []).append(value)
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
             diagnostics.update(parse_diagnostics(msg))
 
-        collector.create_subscription(JointState, 'controller/analysis', on_analysis, STATE_QOS)
+        names: list[str] = []
+        collector.create_subscription(JointState, 'controller/analysis', on_analysis, STATE_QOS,
+                                      raw=True)
         collector.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics, 100)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(collector)

@@ -24,6 +24,7 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
@@ -35,6 +36,7 @@ from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_plant.errors import ParameterError, report_error
 from dz_plant.rt import set_realtime_priority
 from dz_plant.ros.qos import STATE_QOS
+from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.params import SchemaNode
 from dz_plant.ros.qos import stamp_to_ns
 
@@ -86,17 +88,36 @@ class ControllerNode(SchemaNode):
         self._cmd_pub = self.create_publisher(JointState, 'drive/command', STATE_QOS)
         self._analysis_pub = self.create_publisher(JointState, 'controller/analysis', STATE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS, raw=True)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(1.0, self._watchdog)
-        self._cmd = JointState()
-        self._analysis = JointState()
+        self._state_layout: JointStateLayout | None = None
+        self._cmd_layout: JointStateLayout | None = None
+        self._analysis_layout: JointStateLayout | None = None
         self.get_logger().info(
             f'controller ready: {name} + {self.law.inverse} inverse, model {self._values["model"]}')
 
     # -- the loop -----------------------------------------------------------------------------
-    def _on_state(self, msg: JointState) -> None:
-        ns = stamp_to_ns(msg.header.stamp)
+    def _on_state(self, data: bytes) -> None:
+        """One state in raw CDR (the subscription is raw): read through the stream's layout
+        when it matches, else deserialized (the first state, or a stream that changed)."""
+        layout = self._state_layout
+        if layout is not None and layout.matches(data):
+            ns = layout.stamp_ns(data)
+            position, velocity, _ = layout.values(data)
+        else:
+            msg = JointStateLayout.decode(data)
+            ns = stamp_to_ns(msg.header.stamp)
+            position, velocity = tuple(msg.position), tuple(msg.velocity)
+            self._state_layout = JointStateLayout(msg.name, len(msg.position),
+                                                  len(msg.velocity), len(msg.effort))
+            if self.actuated_name is None:
+                # Name the command after the plant's actuated joint as the plant publishes
+                # it (with any joint prefix), at the index the nominal model gives.
+                model = self.law.controller.model
+                index = model.actuated_joint if model else 0
+                self.actuated_name = msg.name[index] if len(msg.name) > index else ''
+                self._cmd_layout = JointStateLayout([self.actuated_name], 0, 0, 1)
         if self._last_ns is not None:
             if ns == self._last_ns:
                 self.duplicates += 1
@@ -108,25 +129,17 @@ class ControllerNode(SchemaNode):
         dt_ns = ns - self._last_ns if self._last_ns is not None else _DEFAULT_PERIOD_NS
         self._last_ns = ns
         self._last_wall = time.monotonic()
-        if self.actuated_name is None:
-            # Name the command after the plant's actuated joint as the plant publishes it
-            # (with any joint prefix), at the index the nominal model gives.
-            index = self.law.controller.model.actuated_joint if self.law.controller.model else 0
-            self.actuated_name = msg.name[index] if len(msg.name) > index else ''
         # [voltage, effort, x_d, x_d', error, *signals] (ControlLaw.compute_values)
-        out = self.law.compute_values(ns * 1e-9, msg.position, msg.velocity, dt_ns * 1e-9)
-        cmd = self._cmd
-        cmd.header.stamp = msg.header.stamp
-        cmd.name = [self.actuated_name]
-        cmd.effort = [out[0]]
-        self._cmd_pub.publish(cmd)
+        out = self.law.compute_values(ns * 1e-9, np.asarray(position), np.asarray(velocity),
+                                      dt_ns * 1e-9)
+        # Raw CDR from templates (dz_plant.ros.cdr): a message object cost 8-30 us per publish.
+        self._cmd_pub.publish(self._cmd_layout.encode(ns, effort=out[:1]))
         self.answered += 1
-        a = self._analysis
-        a.header.stamp = msg.header.stamp
-        if not a.name:
-            a.name = analysis_names(dict.fromkeys(self.law.signals_names))
-        a.position = [out[2], out[3], out[4], out[1], out[0], *out[5:]]
-        self._analysis_pub.publish(a)
+        if self._analysis_layout is None:
+            names = analysis_names(dict.fromkeys(self.law.signals_names))
+            self._analysis_layout = JointStateLayout(names, len(names))
+        self._analysis_pub.publish(self._analysis_layout.encode(
+            ns, position=[out[2], out[3], out[4], out[1], out[0], *out[5:]]))
 
     def _watchdog(self) -> None:
         silent = time.monotonic() - self._last_wall > self.command_timeout_s

@@ -1,0 +1,108 @@
+"""Raw CDR of the loop's ``sensor_msgs/JointState`` messages, without message objects.
+
+A message object costs more than its content on the 2 kHz paths: rclpy serializes a JointState
+with a dozen names in about 12 us and deserializes it in about 30 us (measured here: 7.6 and
+16 us with three names), against 1.4 us to write and 0.6 us to read the bytes directly. The
+names and the array lengths of a stream do not change, so :class:`JointStateLayout` lays the
+message out once (XCDR1, little endian, the encoding rmw_fastrtps publishes) and from then on
+writes (:meth:`~JointStateLayout.encode`) or reads (:meth:`~JointStateLayout.values`) only the
+stamp and the arrays. ``Publisher.publish(bytes)`` publishes raw CDR; a subscription created
+with ``raw=True`` hands over the bytes.
+
+A received message is read through the layout only when its length, names and array counts
+are those of the stream (:meth:`~JointStateLayout.matches`; alignment padding is not
+compared, since writers leave it uninitialized); any other message is deserialized normally.
+The layout is written here rather than taken from ``rclpy.serialization.serialize_message``,
+whose buffer has uninitialized padding and 8 trailing bytes beyond the message (rosbags then
+refuses the recorded message: "CDR message size mismatch").
+"""
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+
+__all__ = ['JointStateLayout']
+
+_HEADER = b'\x00\x01\x00\x00'  # CDR_LE encapsulation
+
+
+class JointStateLayout:
+    """The byte layout of a JointState stream with fixed names and array lengths.
+
+    Args:
+        names: ``JointState.name``.
+        n_position, n_velocity, n_effort: The arrays' lengths.
+    """
+
+    def __init__(self, names: Sequence[str], n_position: int, n_velocity: int = 0,
+                 n_effort: int = 0) -> None:
+        buf = bytearray(_HEADER)
+        checked: list[tuple[int, int]] = []   # (start, end) of bytes that identify the stream
+
+        def align(n: int) -> None:
+            # Alignment is relative to the start of the CDR body (after the encapsulation).
+            while (len(buf) - 4) % n:
+                buf.append(0)
+
+        def put(data: bytes) -> None:
+            checked.append((len(buf), len(buf) + len(data)))
+            buf.extend(data)
+
+        buf.extend(b'\x00' * 8)                       # stamp: sec (int32), nanosec (uint32)
+        put(struct.pack('<I', 1) + b'\x00')           # frame_id '' (length 1: the NUL)
+        align(4)
+        put(struct.pack('<I', len(names)))
+        for name in names:
+            raw = name.encode() + b'\x00'
+            align(4)
+            put(struct.pack('<I', len(raw)) + raw)
+        self._arrays: list[tuple[int, struct.Struct]] = []
+        for n in (n_position, n_velocity, n_effort):
+            align(4)
+            put(struct.pack('<I', n))
+            if n:
+                align(8)
+            fmt = struct.Struct(f'<{n}d')
+            self._arrays.append((len(buf), fmt))
+            buf.extend(b'\x00' * fmt.size)
+        #: The message with zero stamp and values (zero padding).
+        self.template = bytes(buf)
+        self._checked = checked
+        self._size = len(buf)
+
+    def matches(self, data: bytes | memoryview) -> bool:
+        """Whether ``data`` is a message of this stream (same length, names and counts)."""
+        if len(data) != self._size:
+            return False
+        view = memoryview(data)
+        t = self.template
+        return all(view[a:b] == t[a:b] for a, b in self._checked)
+
+    def encode(self, stamp_ns: int, position: Sequence[float] = (),
+               velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
+        """The CDR bytes of a message of this stream with these stamp (ns) and values."""
+        buf = bytearray(self.template)
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        struct.pack_into('<iI', buf, 4, sec, nsec)
+        for (offset, fmt), values in zip(self._arrays, (position, velocity, effort)):
+            if fmt.size:
+                fmt.pack_into(buf, offset, *values)
+        return bytes(buf)
+
+    @staticmethod
+    def stamp_ns(data: bytes | memoryview) -> int:
+        """The header stamp (ns) of a JointState in CDR."""
+        sec, nsec = struct.unpack_from('<iI', data, 4)
+        return sec * 1_000_000_000 + nsec
+
+    def values(self, data: bytes | memoryview) -> tuple[tuple[float, ...], ...]:
+        """``(position, velocity, effort)`` of a message of this stream."""
+        return tuple(fmt.unpack_from(data, offset) for offset, fmt in self._arrays)
+
+    @staticmethod
+    def decode(data: bytes | memoryview) -> JointState:
+        """A message object from raw bytes (for messages of another layout)."""
+        return deserialize_message(bytes(data), JointState)
