@@ -234,8 +234,11 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             plant = PlantNode(parameter_overrides=plant_params, context=context)
             nodes.append(plant)
             executor.add_node(plant)
+        # /clock is hot too: it comes once per step, and polled only by the executor's
+        # housekeeping (every 10 ms) the recorder fell behind at the compiled core's lockstep
+        # rate (measured: 397 sequence gaps in 20,001 clock messages).
         spinner = DirectSpinner(executor, hot_subscriptions(
-            nodes, ('joint_states', 'drive/command', 'controller/analysis')))
+            nodes, ('joint_states', 'drive/command', 'controller/analysis', 'clock')))
 
         def progress_now() -> int:
             return plant.sim.step_index if plant is not None else len(stamps)

@@ -100,7 +100,9 @@ class PlantNode(SchemaNode):
 
         self._state_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self._clock_pub = self.create_publisher(Clock, '/clock', 10) if self.lockstep else None
+        # /clock as deep as the states: one per step, and a recorder must not lose its tail.
+        self._clock_pub = (self.create_publisher(Clock, '/clock', STATE_QOS) if self.lockstep
+                           else None)
         # In realtime the tick thread takes the commands itself, right before each step. The
         # subscription then lives on a private node that no executor spins: an executor would
         # wake on every command and take the GIL from the tick thread for nothing.
