@@ -38,7 +38,7 @@ from dz_control.kernels.loop import BASE_COLUMNS, DIVERGED, PLANT_FAILED, closed
 from dz_control.metrics import summarize
 from dz_control.simulate import Trace, closed_loop, noise, record_width, trace_from_record
 from dz_plant.config import build_plant
-from dz_plant.errors import ParameterError
+from dz_plant.errors import ParameterError, SimulationError
 from dz_plant.simulator import PlantSimulator
 
 __all__ = ['FIXED', 'METRIC_KEYS', 'BatchResult', 'simulate_batch']
@@ -230,7 +230,7 @@ def _run_group(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int,
                  np.stack([l.cs for _, l in runs]), np.stack([l.out for _, l in runs]),
                  noise_rows, rec, done, status, figures)
     if np.any(status == PLANT_FAILED):
-        raise RuntimeError('plant kernel: the delay history does not hold x(t - tau)')
+        raise SimulationError('plant kernel: the delay history does not hold x(t - tau)')
     if traces:
         return [trace_from_record(sim, law, rec[i], int(done[i]), int(status[i]))
                 for i, (sim, law) in enumerate(runs)], figures

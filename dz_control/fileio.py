@@ -7,12 +7,13 @@ over the destination with :func:`os.replace` (atomic on POSIX within one file sy
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ['write_json_atomic', 'write_text_atomic']
+__all__ = ['strict_json', 'write_json_atomic', 'write_text_atomic']
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str, *, mode: int = 0o644,
@@ -47,7 +48,20 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, mode: int = 0o
     return path
 
 
+def strict_json(data: Any) -> Any:
+    """``data`` with every non-finite float (NaN, +-inf) replaced by ``None``: JSON has no such
+    numbers, and a file with ``NaN`` in it does not parse strictly."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: strict_json(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [strict_json(v) for v in data]
+    return data
+
+
 def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
-    """Write ``data`` as indented, key-sorted JSON to ``path`` atomically."""
-    return write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True, allow_nan=True)
-                             + '\n')
+    """Write ``data`` as indented, key-sorted, strict JSON to ``path`` atomically (a
+    non-finite number becomes ``null``, see :func:`strict_json`)."""
+    return write_text_atomic(path, json.dumps(strict_json(data), indent=2, sort_keys=True,
+                                              allow_nan=False) + '\n')

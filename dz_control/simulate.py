@@ -19,6 +19,7 @@ from dz_control.config import ControlLaw, build_control_law
 from dz_control.kernels.loop import DIVERGED, PLANT_FAILED, columns
 from dz_control.kernels.loop import closed_loop as loop_kernel
 from dz_plant.config import build_plant
+from dz_plant.errors import SimulationError
 from dz_plant.simulator import PlantSimulator
 
 __all__ = ['TRACE_KEYS', 'Trace', 'closed_loop', 'noise', 'record_width', 'simulate',
@@ -79,7 +80,7 @@ def closed_loop(sim: PlantSimulator, law: ControlLaw, samples: int) -> Trace:
         (the plant node would reject that command).
 
     Raises:
-        RuntimeError: when the plant kernel fails (the delay history was too short).
+        SimulationError: when the plant kernel fails (the delay history was too short).
     """
     if law.compiled:
         return _compiled(sim, law, samples)
@@ -133,10 +134,10 @@ def trace_from_record(sim: PlantSimulator, law: ControlLaw, rec: NDArray[np.floa
     """The :class:`Trace` of a compiled run's full record (``done`` rows, the loop's status).
 
     Raises:
-        RuntimeError: when the plant kernel failed (the delay history was too short).
+        SimulationError: when the plant kernel failed (the delay history was too short).
     """
     if status == PLANT_FAILED:
-        raise RuntimeError('plant kernel: the delay history does not hold x(t - tau)')
+        raise SimulationError('plant kernel: the delay history does not hold x(t - tau)')
     cols = columns(len(sim.model.joint_names), sim.model.n_states, len(law.signals_names))
     rec = rec[:done]
     return Trace(t=np.arange(done) * sim.dt, position=rec[:, cols['position']].copy(),

@@ -24,6 +24,7 @@ from typing import IO
 
 __all__ = ['EXIT_FAILED', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_PARAMETER', 'EXIT_PARTIAL',
            'EXIT_TERMINATED', 'CommandError', 'DzPlantError', 'DzServoError', 'ParameterError',
+           'SimulationError',
            'exit_code', 'report_error']
 
 EXIT_OK = 0
@@ -51,6 +52,13 @@ class ParameterError(DzPlantError, ValueError):
 
     exit_code = EXIT_PARAMETER
     label = 'invalid parameter'
+
+
+class SimulationError(DzPlantError):
+    """The plant kernel could not advance (its status code said why, e.g. the delay history
+    no longer held ``x(t - tau)``): a defect of the simulation, not of the user's input."""
+
+    label = 'simulation failed'
 
 
 class CommandError(DzPlantError, ValueError):

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from dz_plant.deadzone import DeadZone
-from dz_plant.errors import ParameterError
+from dz_plant.errors import ParameterError, SimulationError
 from dz_plant.models.base import PlantModel
 from dz_plant.kernels import plant as _k
 from dz_plant.kernels.integrator import history_capacity
@@ -195,11 +195,11 @@ class PlantSimulator:
 
         Raises:
             ValueError: for a non-finite command.
-            RuntimeError: when the delay history no longer holds a sample it needs (a substep
+            SimulationError: when the delay history no longer holds a sample it needs (a substep
                 shorter than the ring was sized for: a defect, not a user error).
         """
         command_v = float(command_v)
         if not math.isfinite(command_v):
             raise ValueError(f'command must be finite, got {command_v!r}')
         if _k.plant_step(self.c, self.s, self.buf, command_v, bool(enabled)):
-            raise RuntimeError('plant kernel: the delay history does not hold x(t - tau)')
+            raise SimulationError('plant kernel: the delay history does not hold x(t - tau)')

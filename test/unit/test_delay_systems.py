@@ -238,3 +238,16 @@ def test_scenario_deadzone_is_paper_001s(scenario: str, b: float, amp: float, t:
     np.testing.assert_allclose(sim.deadzone(v, t), expected, atol=1e-12)
     ref = from_paper001(1.0, b, b, amp, -amp)
     np.testing.assert_allclose(sim.deadzone(v, t), ref(v, t), atol=1e-15)
+
+
+def test_a_history_too_short_for_the_delay_is_a_named_error() -> None:
+    """The plant kernel reports a delay read the ring no longer holds; the simulator raises
+    SimulationError (exit 1, 'simulation failed'), never a wrong state silently."""
+    from dz_plant.errors import SimulationError, exit_code
+    from dz_plant.kernels.plant import C_TAU
+    _, sim = build_plant(load_scenario('delay_example_1')['plant'])
+    sim.c[C_TAU] *= 10.0  # reads 10 tau back, beyond the ring sized for tau
+    with pytest.raises(SimulationError, match='delay history') as err:
+        for _ in range(int(3.0 / sim.dt)):
+            sim.step(0.0)
+    assert exit_code(err.value) == 1

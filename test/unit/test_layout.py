@@ -148,3 +148,4 @@ def test_no_module_over_600_lines() -> None:
     big = {str(f.relative_to(ROOT)): n for f in MODULES.values()
            if (n := f.read_text().count('\n')) > 600}
     assert not big, f'split these by concern: {big}'
+
