@@ -181,17 +181,16 @@ def simulate_batch(plant_params: Mapping[str, Any], controller_params: Mapping[s
     start = time.perf_counter()
     for lo in range(0, count, GROUP):
         group = runs[lo:lo + GROUP]
-        traced, figures = _run_group(group, samples, traces)
-        for i in range(len(group)):
-            diverged[lo + i] = traced[i].diverged
-            for j, key in enumerate(METRIC_KEYS):
-                metrics[key][lo + i] = figures[i, j]
-            if traces:
-                for key in _TRACE_KEYS:
-                    series = getattr(traced[i], key)
-                    full = np.full((samples,) + series.shape[1:], np.nan)
-                    full[:len(series)] = series
-                    rows[key].append(full)
+        gone, figures, traced = _run_group(group, samples, traces)
+        diverged[lo:lo + len(group)] = gone
+        for j, key in enumerate(METRIC_KEYS):
+            metrics[key][lo:lo + len(group)] = figures[:, j]
+        for trace in traced or ():
+            for key in _TRACE_KEYS:
+                series = getattr(trace, key)
+                full = np.full((samples,) + series.shape[1:], np.nan)
+                full[:len(series)] = series
+                rows[key].append(full)
     wall = time.perf_counter() - start
     trace_out = None
     if traces:
@@ -200,28 +199,29 @@ def simulate_batch(plant_params: Mapping[str, Any], controller_params: Mapping[s
                        samples=samples, duration_s=samples * dt, traces=trace_out)
 
 
-def _run_group(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int,
-               traces: bool) -> tuple[list[Trace], NDArray[np.float64]]:
-    """The traces and the figures (``(runs, len(METRIC_KEYS))``, NaN for a diverged run) of a
-    group of runs: compiled runs in parallel, each with the compiled loop and its figures on
-    the same core (only the error, effort and voltage are recorded unless ``traces``); runs
-    with a controller written in Python through :func:`~dz_control.simulate.closed_loop`."""
+def _run_group(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int, traces: bool,
+               ) -> tuple[NDArray[np.bool_], NDArray[np.float64], list[Trace] | None]:
+    """``(diverged, figures, traces)`` of a group of runs: ``(runs,)``, ``(runs,
+    len(METRIC_KEYS))`` (NaN for a diverged run), and the traces when asked for.
+
+    Compiled runs run in parallel, each with the compiled loop and its figures on the same core
+    (only the error, effort and voltage are recorded unless ``traces``); runs with a controller
+    written in Python run through :func:`~dz_control.simulate.closed_loop`."""
     n = len(runs)
+    figures = np.full((n, len(METRIC_KEYS)), np.nan)
     if not all(law.compiled for _, law in runs) or len({(s.c.size, s.buf.shape, l.cc.size)
                                                          for s, l in runs}) != 1:
         traced = [closed_loop(sim, law, samples) for sim, law in runs]
-        figures = np.full((n, len(METRIC_KEYS)), np.nan)
         for i, (trace, (sim, _)) in enumerate(zip(traced, runs)):
             if not trace.diverged:
                 got = summarize(trace.error, trace.effort, trace.voltage, sim.dt)
                 figures[i] = [got[k] for k in METRIC_KEYS]
-        return traced, figures
+        return np.array([t.diverged for t in traced]), figures, traced if traces else None
     sim0, law0 = runs[0]
     width = record_width(sim0, law0) if traces else len(BASE_COLUMNS)
     rec = np.empty((n, samples, width))
     done = np.zeros(n, dtype=np.int64)
     status = np.zeros(n, dtype=np.int64)
-    figures = np.empty((n, len(METRIC_KEYS)))
     # The noise only enters the torque reading, which no controller reads: drawn for traces.
     noise_rows = np.stack([noise(sim, samples) if traces else np.zeros(samples)
                            for sim, _ in runs])
@@ -231,11 +231,6 @@ def _run_group(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int,
                  noise_rows, rec, done, status, figures)
     if np.any(status == PLANT_FAILED):
         raise SimulationError('plant kernel: the delay history does not hold x(t - tau)')
-    if traces:
-        return [trace_from_record(sim, law, rec[i], int(done[i]), int(status[i]))
-                for i, (sim, law) in enumerate(runs)], figures
-    empty = np.empty(0)
-    return [Trace(t=empty, position=empty, velocity=empty, true_state=empty, reference=empty,
-                  error=empty, effort=empty, voltage=empty, applied_voltage=empty,
-                  torque=empty, signals={}, diverged=bool(status[i] == DIVERGED))
-            for i in range(n)], figures
+    traced = ([trace_from_record(sim, law, rec[i], int(done[i]), int(status[i]))
+               for i, (sim, law) in enumerate(runs)] if traces else None)
+    return status == DIVERGED, figures, traced

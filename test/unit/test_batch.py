@@ -211,3 +211,47 @@ def test_main_sweep_writes_json(tmp_path, capsys) -> None:
 def test_main_sweep_reports_bad_parameters(capsys) -> None:
     assert main_sweep(['pmsm', '-n', '2', '--vary', 'plant.physics.inertia=rel:1:0']) == 2
     assert 'low <= high' in capsys.readouterr().err
+
+
+def test_a_python_controller_runs_in_a_batch_group_run_by_run() -> None:
+    """A controller without a kernel (a plug-in written in Python) runs sample by sample in
+    the batch engine's group, with the same figures as its single run."""
+    from dataclasses import dataclass
+
+    from dz_control.batch import _run_group
+    from dz_control.config import ControlLaw
+    from dz_control.controllers.base import Controller
+    from dz_control.inverse import DeadZoneEstimate
+    from dz_control.reference import MultiSine
+    from dz_control.simulate import closed_loop
+    from dz_plant.config import build_plant
+
+    @dataclass(frozen=True)
+    class Gains:
+        k_p: float = 50.0
+
+    class PythonP(Controller):
+        name = 'python_p'
+        params_type = Gains
+
+        def reset(self) -> None:
+            pass
+
+        def step(self, state, ref, dt):
+            return -self.params.k_p * (state.position[0] - ref.position)
+
+    plant, _ = _sections('pmsm')
+
+    def run():
+        _, sim = build_plant(plant)
+        return sim, ControlLaw(PythonP(None, sim.model), 'smooth', DeadZoneEstimate(), 100.0,
+                               MultiSine())
+
+    sim, law = run()
+    assert not law.compiled
+    gone, figures, traced = _run_group([run(), run()], 100, True)
+    single = closed_loop(sim, law, 100)
+    want = summarize(single.error, single.effort, single.voltage, sim.dt)
+    assert not gone.any() and traced is not None
+    np.testing.assert_array_equal(traced[1].voltage, single.voltage)
+    assert figures[1, 0] == want['tracking_rmse']
