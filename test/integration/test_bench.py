@@ -1,4 +1,4 @@
-"""dz-bench runs end to end and writes every figure of issue 7 (not their values)."""
+"""dz-bench runs end to end and writes every figure (not their values), as strict JSON."""
 from __future__ import annotations
 
 import json
@@ -10,8 +10,12 @@ from dz_control.tools.bench import main
 REQUIRED = {
     'realtime': ('rate_hz', 'jitter_p50_us', 'jitter_p99_us', 'jitter_max_us', 'latency_p50_us',
                  'latency_p99_us', 'on_time_ratio', 'late_ticks', 'cpu_percent'),
-    'lockstep': ('steps_per_s', 'realtime_factor', 'deterministic'),
-    'offline': ('single_run_realtime_factor', 'batch_run_seconds_per_s', 'batch_by_n'),
+    'lockstep': ('steps_per_s', 'realtime_factor', 'deterministic',
+                 'plant_with_trivial_responder_steps_per_s'),
+    'offline': ('single_run_realtime_factor', 'per_sample_us', 'batch_run_seconds_per_s',
+                'batch_thread_scaling', 'batch_by_n', 'python_controller_realtime_factor'),
+    'startup': ('node_warm_s', 'cold_compile_s'),
+    'dask': ('run_seconds_per_s', 'in_process_run_seconds_per_s', 'workers'),
     'recording': ('sustained_msgs_per_s', 'lost', 'offline_msgs_per_s'),
     'memory': ('rss_growth_mb',),
 }
@@ -22,10 +26,15 @@ def test_dz_bench_writes_every_figure(tmp_path):
     out = tmp_path / 'bench.json'
     assert main(['--json', str(out), '--repeats', '1', '--realtime-s', '3',
                  '--lockstep-s', '0.5']) == 0
-    figures = json.loads(out.read_text())
+    def refuse(name: str) -> None:
+        raise ValueError(f'non-strict JSON constant {name}')
+    figures = json.loads(out.read_text(), parse_constant=refuse)
     for section, keys in REQUIRED.items():
         assert section in figures, section
         for key in keys:
             assert key in figures[section], f'{section}.{key}'
     assert figures['lockstep']['deterministic'] is True
     assert set(figures['offline']['batch_by_n']) == {'1', '100', '1000'}
+    for key in ('single_run_realtime_factor', 'per_sample_us', 'batch_run_seconds_per_s'):
+        entry = figures['offline'][key]
+        assert entry['min'] <= entry['median'] <= entry['max'], key
