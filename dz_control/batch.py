@@ -36,7 +36,7 @@ from dz_control.config import ControlLaw, build_control_law
 from dz_control.kernels.metrics import SUMMARY
 from dz_control.kernels.loop import BASE_COLUMNS, DIVERGED, PLANT_FAILED, closed_loops
 from dz_control.metrics import summarize
-from dz_control.simulate import Trace, closed_loop, noise, record_width, trace_from_record
+from dz_control.simulate import Trace, closed_loop, record_width, trace_from_record
 from dz_plant.config import build_plant
 from dz_plant.errors import ParameterError, SimulationError
 from dz_plant.simulator import PlantSimulator
@@ -223,7 +223,7 @@ def _run_group(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int, trac
     done = np.zeros(n, dtype=np.int64)
     status = np.zeros(n, dtype=np.int64)
     # The noise only enters the torque reading, which no controller reads: drawn for traces.
-    noise_rows = np.stack([noise(sim, samples) if traces else np.zeros(samples)
+    noise_rows = np.stack([sim.torque_noise(samples) if traces else np.zeros(samples)
                            for sim, _ in runs])
     closed_loops(np.stack([s.c for s, _ in runs]), np.stack([s.s for s, _ in runs]),
                  np.stack([s.buf for s, _ in runs]), np.stack([l.cc for _, l in runs]),

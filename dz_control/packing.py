@@ -29,12 +29,9 @@ from dz_control.reference import reference_block
 from dz_plant.errors import ParameterError
 from dz_plant.kernels.pendulum import CART, CART_PARAMS, FURUTA, FURUTA_PARAMS
 
-__all__ = ['OUTPUTS', 'adaptive_block', 'backstepping_block', 'controller_block',
-           'inverse_block', 'new_output', 'output_names', 'pack_control', 'pack_state',
-           'pd_block', 'reference_block', 'reset_state', 'signal_names']
+__all__ = ['adaptive_block', 'backstepping_block', 'controller_block', 'inverse_block',
+           'new_output', 'pack_control', 'pd_block', 'reset_state', 'signal_names']
 
-#: Names of ``out[0:OUT_HEADER]``.
-OUTPUTS = ('voltage', 'effort', 'reference', 'reference_velocity', 'error')
 _PENDULUMS = {'cart_pendulum': (CART, CART_PARAMS), 'furuta': (FURUTA, FURUTA_PARAMS)}
 _F64 = NDArray[np.float64]
 
@@ -119,11 +116,6 @@ def signal_names(controller: Any) -> tuple[str, ...]:
     return ka.SIGNALS
 
 
-def output_names(law: Any) -> tuple[str, ...]:
-    """The names of every entry of ``out``: :data:`OUTPUTS`, then :func:`signal_names`."""
-    return OUTPUTS + signal_names(law.controller)
-
-
 def pack_control(law: Any) -> tuple[_F64, _F64]:
     """``(cc, cs)`` of a control law, the state reset (``theta_hat = theta_0``, ...).
 
@@ -156,14 +148,6 @@ def reset_state(cc: _F64, cs: _F64) -> None:
     """The state block back to its initial values (``theta_hat = theta_0``, ``lambda_hat =
     lambda_0`` for ARC/AFRC; zeros otherwise)."""
     control_reset(cc, cs)
-
-
-def pack_state(controller: Any, cs: _F64) -> None:
-    """Copy a Python controller's live estimates (``theta_hat``, ``lambda_hat``) into ``cs``;
-    nothing for the stateless laws."""
-    if controller.name in ('arc', 'afrc'):
-        cs[ka.AS_THETA:ka.AS_THETA + 3] = controller.theta_hat
-        cs[ka.AS_LAMBDA] = controller.lambda_hat
 
 
 def new_output(cc: _F64) -> _F64:

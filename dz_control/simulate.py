@@ -22,7 +22,7 @@ from dz_plant.config import build_plant
 from dz_plant.errors import SimulationError
 from dz_plant.simulator import PlantSimulator
 
-__all__ = ['TRACE_KEYS', 'Trace', 'closed_loop', 'noise', 'record_width', 'simulate',
+__all__ = ['TRACE_KEYS', 'Trace', 'closed_loop', 'record_width', 'simulate',
            'trace_from_record']
 
 #: The per-sample series of a :class:`Trace` besides the controller's signals.
@@ -119,7 +119,8 @@ def closed_loop(sim: PlantSimulator, law: ControlLaw, samples: int) -> Trace:
 def _compiled(sim: PlantSimulator, law: ControlLaw, samples: int) -> Trace:
     rec = np.empty((samples, record_width(sim, law)))
     c, s, buf = sim.kernel_arrays()
-    done, status = loop_kernel(c, s, buf, law.cc, law.cs, law.out, noise(sim, samples), rec)
+    done, status = loop_kernel(c, s, buf, law.cc, law.cs, law.out, sim.torque_noise(samples),
+                               rec)
     return trace_from_record(sim, law, rec, done, status)
 
 
@@ -148,13 +149,6 @@ def trace_from_record(sim: PlantSimulator, law: ControlLaw, rec: NDArray[np.floa
                  signals={n: rec[:, cols['signals'].start + i].copy()
                           for i, n in enumerate(law.signals_names)},
                  diverged=status == DIVERGED)
-
-
-def noise(sim: PlantSimulator, samples: int) -> NDArray[np.float64]:
-    """The torque-sensor noise of the next ``samples`` samples, drawn as :meth:`measure` would
-    (one ``normal`` call of ``samples`` draws gives the same stream as ``samples`` calls)."""
-    std = sim.sensors.torque_noise_std
-    return sim._rng.normal(0.0, std, samples) if std > 0.0 else np.zeros(samples)
 
 
 def simulate(plant_params: Mapping[str, Any], controller_params: Mapping[str, Any],

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -165,10 +166,14 @@ class PlantSimulator:
         return self.c, self.s, self.buf
 
     # -- one sample --------------------------------------------------------------------------
-    def torque_noise(self) -> float:
-        """The next torque-sensor noise draw (N m or N); 0 without noise."""
+    def torque_noise(self, samples: int | None = None) -> Any:
+        """The next torque-sensor noise draw (N m or N), 0 without noise; with ``samples`` the
+        next ``samples`` draws as an array (one ``normal`` call of ``n`` draws gives the same
+        stream as ``n`` calls, so the compiled loop's noise is the sample-by-sample one)."""
         noise = self.sensors.torque_noise_std
-        return float(self._rng.normal(0.0, noise)) if noise > 0.0 else 0.0
+        if samples is None:
+            return float(self._rng.normal(0.0, noise)) if noise > 0.0 else 0.0
+        return self._rng.normal(0.0, noise, samples) if noise > 0.0 else np.zeros(samples)
 
     def readings(self) -> tuple[int, list[float], list[float], list[float]]:
         """``(k, positions, velocities, efforts)`` of the current sample as lists: what the

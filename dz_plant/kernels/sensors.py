@@ -5,7 +5,7 @@ import numpy as np
 
 from dz_plant.kernels.jit import inline_kernel, kernel
 
-__all__ = ['SENSOR_SIZE', 'dac_convert', 'dac_convert_rows', 'quantize', 'quantize_rows']
+__all__ = ['SENSOR_SIZE', 'dac_convert', 'dac_convert_rows', 'quantize']
 
 #: Layout of a DAC block: v_min, v_max, lsb (0 = ideal), v_top (the highest output), the
 #: highest code ``2**bits - 1`` (V, V, V, V, 1).
@@ -35,13 +35,6 @@ def dac_convert(v: float, dac: np.ndarray) -> tuple[float, bool]:
     else:
         out = min(max(v, v_min), v_max)
     return out, (v < v_min) or (v > v_top)
-
-
-@kernel
-def quantize_rows(x: np.ndarray, quantum: np.ndarray, out: np.ndarray) -> None:
-    """:func:`quantize` elementwise over flat arrays of one length."""
-    for i in range(x.shape[0]):
-        out[i] = quantize(x[i], quantum[i])
 
 
 @kernel
