@@ -7,8 +7,9 @@ from __future__ import annotations
 from dz_plant.errors import (EXIT_FAILED, EXIT_PARAMETER, DzServoError, ParameterError,
                              exit_code, report_error)
 
-__all__ = ['BagError', 'BagReadError', 'DzControlError', 'IdentificationError', 'ParameterError',
-           'RecordingError', 'RunError', 'exit_code', 'report_error']
+__all__ = ['BagError', 'BagReadError', 'DzControlError', 'IdentificationError',
+           'OutputExistsError', 'ParameterError', 'RecordingError', 'RunError', 'exit_code',
+           'report_error']
 
 
 class DzControlError(DzServoError):
@@ -45,3 +46,9 @@ class RecordingError(DzControlError):
     """The recorder could not keep what it was asked to record (write failure, lost messages)."""
 
     label = 'recording failed'
+
+
+class OutputExistsError(ParameterError):
+    """An output file exists and ``--force`` was not given: nothing was written (exit code 2)."""
+
+    label = 'output exists'

@@ -6,6 +6,12 @@ to the nodes with ``--ros-args --params-file`` and read here for offline runs, s
 and a ROS run of a scenario use identical parameters.
 
 The offline closed loop of a scenario is :func:`dz_control.simulate.simulate`.
+
+Files are read by :mod:`dz_control.paramyaml` (rcl's reading of numbers, size and alias limits,
+UTF-8 only). Sections other than :data:`SECTIONS` and unknown ``run.`` / ``identify.`` keys are
+refused, naming them (the plant and controller sections are checked against their schemas when
+the nodes or the offline loop resolve them), so a misspelled ``plnat:`` never falls back to the
+defaults silently.
 """
 from __future__ import annotations
 
@@ -14,13 +20,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from dz_control.controllers import controller_class
+from dz_control.paramyaml import load_param_text, read_param_file
 from dz_plant.errors import ParameterError
 
 __all__ = ['SCENARIOS', 'apply_overrides', 'config_dir', 'load_scenario', 'scenario_path',
-           'select_controller']
+           'select_controller', 'SECTIONS', 'check_sections']
 
 #: Scenario names shipped in ``config/``.
 SCENARIOS = ('pmsm', 'cart_pendulum', 'furuta', 'delay_example_1', 'delay_example_2')
@@ -60,13 +65,49 @@ def scenario_path(name_or_path: str | os.PathLike[str]) -> Path:
     return candidate
 
 
+#: The node sections a scenario file may hold.
+SECTIONS = ('plant', 'controller', 'identify', 'run')
+#: The parameters of the ``run:`` section.
+RUN_KEYS = ('duration_s', 'min_on_time_ratio')
+
+
+def _known_keys(node: str) -> tuple[str, ...] | None:
+    """The parameter names of ``node`` checked here (None: checked by the node's schema)."""
+    if node == 'run':
+        return RUN_KEYS
+    if node == 'identify':
+        from dz_control.identification.config import identify_defaults
+        return tuple(identify_defaults())
+    return None
+
+
+def check_sections(sections: Mapping[str, Mapping[str, Any]], where: str) -> None:
+    """Refuse unknown sections and unknown ``run.`` / ``identify.`` parameters, naming them.
+
+    Raises:
+        ParameterError: The first unknown section or the unknown keys of one.
+    """
+    for node, params in sections.items():
+        if node not in SECTIONS:
+            raise ParameterError(f'{where}: unknown section {node!r} (known: '
+                                 f'{", ".join(SECTIONS)})')
+        known = _known_keys(node)
+        unknown = sorted(set(params) - set(known)) if known is not None else []
+        if unknown:
+            raise ParameterError(f'{where}: unknown {node} parameter(s): '
+                                 + ', '.join(f'{node}.{k}' for k in unknown)
+                                 + f' (known: {", ".join(known or ())})')
+
+
 def load_scenario(name_or_path: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
-    """Read a scenario file into ``{node_name: {param: value}}`` (the ``ros__parameters``)."""
+    """Read a scenario file into ``{node_name: {param: value}}`` (the ``ros__parameters``).
+
+    Raises:
+        ParameterError: The file is missing, unreadable, too large, not UTF-8, not YAML, or
+            has an unknown section or ``run.`` / ``identify.`` key (named).
+    """
     path = scenario_path(name_or_path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ParameterError(f'could not parse {path}: {err}') from None
+    data = read_param_file(path)
     if not isinstance(data, dict):
         raise ParameterError(f'{path}: expected a mapping of node sections')
     out: dict[str, dict[str, Any]] = {}
@@ -74,6 +115,7 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> dict[str, dict[str, A
         if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'), dict):
             raise ParameterError(f'{path}: section {node!r} has no ros__parameters mapping')
         out[str(node)] = flatten(section['ros__parameters'])
+    check_sections(out, str(path))
     return out
 
 
@@ -118,11 +160,12 @@ def apply_overrides(sections: dict[str, dict[str, Any]], *, controller: str | No
         controller: Switch controllers (see :func:`select_controller`).
         inverse: Inverse kind for the controller.
         clock_mode: The plant's clock mode.
-        sets: ``NODE.PARAM=VALUE`` items; the value is parsed as YAML (``1e-3``, ``[1, 2]``,
-            ``true``).
+        sets: ``NODE.PARAM=VALUE`` items; the value is read as rcl reads ``-p`` values
+            (:mod:`dz_control.paramyaml`: ``1e-3``, ``[1, 2]``, ``true``).
 
     Raises:
-        ParameterError: for a malformed item or an unknown section.
+        ParameterError: for a malformed item, an unknown section, or an unknown ``run.`` /
+            ``identify.`` parameter.
     """
     if controller is not None:
         select_controller(sections.setdefault('controller', {}), controller)
@@ -136,8 +179,11 @@ def apply_overrides(sections: dict[str, dict[str, Any]], *, controller: str | No
         if not sep or not dot or node not in OVERRIDE_NODES:
             raise ParameterError(f'--set expects NODE.PARAM=VALUE with NODE one of '
                                  f'{"|".join(OVERRIDE_NODES)}, got {item!r}')
-        try:
-            value = yaml.safe_load(raw)
-        except yaml.YAMLError as err:
-            raise ParameterError(f'--set {key}: cannot parse {raw!r}: {err}') from None
+        value = load_param_text(raw, f'--set {key}')
+        if value is None:
+            raise ParameterError(f'--set {key}: no value')
+        known = _known_keys(node)
+        if known is not None and name not in known:
+            raise ParameterError(f'--set {key}: unknown {node} parameter {name!r} (known: '
+                                 f'{", ".join(known)})')
         sections.setdefault(node, {})[name] = value

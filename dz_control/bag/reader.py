@@ -1,9 +1,14 @@
 """Reading rosbag2 bags (MCAP storage), intact or truncated, with the ``mcap`` library.
 
-A closed file is read through its summary and indexes (chunk CRCs checked). A file without
-summary (its writer was killed) is walked record by record up to its last complete record;
-chunks are CRC-checked, a corrupt one is skipped and counted, and the
-:class:`~dz_control.bag.report.BagReport` says what was lost.
+The one reader of every tool (dz-analyze, its replay, dz-identify --from-bag, recovery). Every
+file is walked record by record with the ``mcap`` library's record parsers, every chunk
+CRC-checked (and the data section CRC, when the writer stored one): a corrupt chunk is skipped,
+reported by file and byte offset, and the rest of the file is still read. A closed file's summary
+(its own CRC checked) supplies the schemas and channels when those records are the ones
+damaged, the chunk offsets to resume at after a damaged record header, and the message count
+to compare with. A file without summary (its writer was killed) is read up to its last complete
+record. The :class:`~dz_control.bag.report.BagReport` says what was lost; nothing raises on
+damaged content, only on a file that is not MCAP at all.
 """
 from __future__ import annotations
 
@@ -12,19 +17,20 @@ import struct
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, BinaryIO, Iterator, Sequence
 
-import yaml
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, McapRecord, Message, Metadata, Schema
+from mcap.summary import Summary
 from mcap.stream_reader import breakup_chunk
 from rosbags.typesys import TypesysError, get_types_from_msg
 
 from dz_control.bag.common import DZ_METADATA, typestore
 from dz_control.bag.report import BagReport, FileReport
-from dz_control.errors import BagReadError
+from dz_control.errors import BagReadError, ParameterError
+from dz_control.paramyaml import safe_load_limited
 
 try:
     from zstandard import ZstdError
@@ -35,6 +41,10 @@ __all__ = ['BagMessage', 'BagReader']
 
 _MAGIC = b'\x89MCAP0\r\n'
 _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA = 2, 3, 4, 5, 6, 12
+_OP_DATA_END = 15
+_FOOTER_RECORD = 9 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
+#: Largest ``metadata.yaml`` read (its custom_data holds the run's parameter files).
+_MAX_METADATA_BYTES = 16 << 20
 # What a torn or corrupt record raises: CRC mismatch (McapError), short or garbled fields,
 # zstd (ZstdError) and lz4 (RuntimeError) decompression failures.
 _DECODE_ERRORS = (McapError, ValueError, zlib.error, struct.error, EOFError, ZstdError,
@@ -66,40 +76,113 @@ class BagMessage:
         return typestore().deserialize_cdr(self.data, self.msgtype)
 
 
-def _walk_records(stream: io.BufferedReader, size: int,
-                  report: FileReport) -> Iterator[Schema | Channel | Message | Metadata]:
-    """Records of an MCAP file in order, chunks opened, stopping cleanly at a truncation.
+def _read_summary(stream: BinaryIO, size: int, report: FileReport) -> Summary | None:
+    """The summary of a closed file, or None (no footer, no summary, or a summary whose CRC
+    does not match: then the file is walked without it and the report says why)."""
+    if size < 2 * len(_MAGIC) + _FOOTER_RECORD:
+        return None
+    stream.seek(size - len(_MAGIC) - _FOOTER_RECORD)
+    tail = stream.read(_FOOTER_RECORD + len(_MAGIC))
+    if tail[-len(_MAGIC):] != _MAGIC or tail[0] != _OP_FOOTER:
+        return None
+    summary_start, _, summary_crc = struct.unpack_from('<QQI', tail, 9)
+    if summary_start == 0:
+        return None
+    if not len(_MAGIC) <= summary_start < size - len(_MAGIC) - _FOOTER_RECORD:
+        report.errors.append(f'footer at byte {size - len(_MAGIC) - _FOOTER_RECORD}: summary '
+                             f'offset {summary_start} outside the file; summary not used')
+        report.bad_chunks += 1
+        return None
+    if summary_crc:
+        stream.seek(summary_start)
+        crc = zlib.crc32(stream.read(size - len(_MAGIC) - 4 - summary_start))
+        if crc != summary_crc:
+            report.errors.append(f'summary at byte {summary_start}: CRC mismatch (stored '
+                                 f'{summary_crc:#010x}, computed {crc:#010x}); not used')
+            report.bad_chunks += 1
+            return None
+    stream.seek(0)
+    try:
+        return make_reader(stream).get_summary()
+    except _DECODE_ERRORS + (OSError, KeyError, IndexError) as err:
+        report.errors.append(f'summary at byte {summary_start}: {type(err).__name__}: {err}')
+        report.bad_chunks += 1
+        return None
+
+
+def _walk_records(stream: BinaryIO, size: int, report: FileReport,
+                  chunk_offsets: Sequence[int] = ()) -> Iterator[McapRecord]:
+    """Records of the data section in file order, chunks opened and CRC-checked.
+
+    A chunk whose CRC, compression or records do not check out is skipped and reported by its
+    byte offset; the walk goes on with the next record. A record header that does not fit the
+    file ends the walk like a truncation, unless the summary's chunk index (``chunk_offsets``)
+    gives the next chunk to resume at. The data section CRC (``DataEnd``) is checked when the
+    walk read the whole section and the writer stored one.
 
     Args:
-        stream: The file, at offset 0.
+        stream: The file.
         size: File size (bytes).
-        report: Filled: ``complete``, ``truncated_bytes``, ``bad_chunks`` and ``errors``.
+        report: Filled: ``complete`` (a ``DataEnd`` or footer was reached), ``truncated_bytes``,
+            ``bad_chunks`` and ``errors``.
+        chunk_offsets: Start offsets of the chunks listed in an intact summary (to resume after
+            a damaged record header and to report chunks never reached).
 
     Raises:
         BagReadError: The file does not start with the MCAP magic.
     """
-    if stream.read(8) != _MAGIC:
-        raise BagReadError(f'{report.path}: not an MCAP file (bad magic)')
-    pos = 8
+    stream.seek(0)
+    magic = stream.read(len(_MAGIC))
+    if magic != _MAGIC:
+        raise BagReadError(f'{report.path}: not an MCAP file ({size} bytes, bad magic)')
+    pos, crc, crc_valid = len(_MAGIC), zlib.crc32(magic), True
+    pending = sorted(chunk_offsets)
+    seen: set[int] = set()
     report.complete = False
+
+    def resume(after: int, why: str) -> int | None:
+        """Offset of the next listed chunk after ``after``, reporting the skipped bytes."""
+        nxt = next((o for o in pending if o > after), None)
+        report.bad_chunks += 1
+        report.errors.append(f'record at byte {after}: {why}'
+                             + (f'; resumed at chunk {nxt}' if nxt is not None else ''))
+        return nxt
+
     while True:
+        stream.seek(pos)
         head = stream.read(9)
         if len(head) < 9:
             break
         opcode, length = struct.unpack('<BQ', head)
         if pos + 9 + length > size:
-            break
+            if not pending or pos >= pending[-1]:
+                break  # torn tail: a truncation, reported as such
+            nxt = resume(pos, f'record length {length} runs past the end of the file')
+            if nxt is None:
+                break
+            pos, crc_valid = nxt, False
+            continue
         body = stream.read(length)
-        record_pos = pos
-        pos += 9 + length
+        if opcode == _OP_DATA_END:
+            report.complete = True
+            stored = struct.unpack_from('<I', body)[0] if len(body) >= 4 else 0
+            if stored and crc_valid and crc != stored:
+                report.bad_chunks += 1
+                report.errors.append(f'data section CRC mismatch (stored {stored:#010x}, '
+                                     f'computed {crc:#010x}): a record outside the chunks '
+                                     'is corrupt')
+            break
         if opcode == _OP_FOOTER:
             report.complete = True
             break
+        crc = zlib.crc32(body, zlib.crc32(head, crc))
+        record_pos, pos = pos, pos + 9 + length
         sub = ReadDataStream(io.BytesIO(body))
         try:
             if opcode == _OP_CHUNK:
-                # CRC-checked: a chunk torn by a kill or disk error is skipped and counted.
-                yield from breakup_chunk(Chunk.read(sub), validate_crc=True)  # type: ignore[misc]
+                records = breakup_chunk(Chunk.read(sub), validate_crc=True)
+                seen.add(record_pos)
+                yield from records  # type: ignore[misc]
             elif opcode == _OP_SCHEMA:
                 yield Schema.read(sub)
             elif opcode == _OP_CHANNEL:
@@ -108,9 +191,16 @@ def _walk_records(stream: io.BufferedReader, size: int,
                 yield Message.read(sub, length)
             elif opcode == _OP_METADATA:
                 yield Metadata.read(sub)
-        except _DECODE_ERRORS as err:
+        except _DECODE_ERRORS + (KeyError, IndexError, MemoryError) as err:
             report.bad_chunks += 1
-            report.errors.append(f'record at byte {record_pos}: {type(err).__name__}: {err}')
+            kind = 'chunk' if opcode == _OP_CHUNK else f'record (opcode {opcode:#04x})'
+            report.errors.append(f'{kind} at byte {record_pos}: {type(err).__name__}: {err}')
+            seen.add(record_pos)
+    lost = [o for o in pending if o not in seen and o < size]
+    if lost:
+        report.bad_chunks += len(lost)
+        report.errors.append(f'chunk(s) listed in the summary never read, at byte(s) '
+                             f'{", ".join(map(str, lost[:10]))}{" ..." if len(lost) > 10 else ""}')
     report.truncated_bytes = 0 if report.complete else size - pos
 
 
@@ -134,7 +224,7 @@ def _register_schema(schema: Schema, path: Path) -> None:
                 name = name.replace('/', '/msg/')
             types.update(get_types_from_msg(body, name))
         store.register(types)
-    except (TypesysError, UnicodeDecodeError) as err:
+    except (TypesysError, ValueError, KeyError, IndexError, TypeError) as err:
         raise BagReadError(f'{path}: bad schema {schema.name!r}: {err}') from None
 
 
@@ -174,7 +264,9 @@ class BagReader:
         files: list[Path] = []
         if self.path.is_dir() and meta_path.exists():
             try:
-                info = yaml.safe_load(meta_path.read_text())['rosbag2_bagfile_information']
+                text = meta_path.read_bytes()[:_MAX_METADATA_BYTES + 1].decode('utf-8')
+                info = safe_load_limited(text, str(meta_path), max_bytes=_MAX_METADATA_BYTES,
+                                         max_nodes=1_000_000)['rosbag2_bagfile_information']
                 self.report.version = int(info['version'])
                 files = [self.path / Path(p).name for p in info['relative_file_paths']]
                 for entry in info['topics_with_message_count']:
@@ -183,8 +275,9 @@ class BagReader:
                     self.report.expected_counts[meta['name']] = int(entry['message_count'])
                 self.report.custom_data = dict(info.get('custom_data') or {})
                 self.report.has_metadata = True
-            except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as err:
+            except (OSError, ParameterError, KeyError, TypeError, ValueError) as err:
                 raise BagReadError(f'Could not read metadata at {meta_path}: {err}') from None
+        self.report.single_file = self.path.is_file()
         if not files:
             files = (sorted(self.path.glob('*.mcap'), key=_file_index) if self.path.is_dir()
                      else [self.path])
@@ -206,8 +299,9 @@ class BagReader:
             topics: Only these topics (all when None).
 
         Raises:
-            BagReadError: A file cannot be opened, is not MCAP, has a schema that does not
-                parse, or has a corrupt chunk although its summary is intact.
+            BagReadError: A file cannot be opened or is not MCAP. Damaged content (CRC,
+                compression, torn records, a schema that does not parse) is skipped and
+                reported in :attr:`report`, never raised.
         """
         self.report.files = []
         self.report.counts = {}
@@ -231,67 +325,55 @@ class BagReader:
             size = path.stat().st_size
             stream = path.open('rb')
         except OSError as err:
-            raise BagReadError(f'Cannot read {path}: {err}') from None
+            raise BagReadError(f'Cannot read {path}: {err.strerror or err}') from None
         with stream:
             try:
-                summary = make_reader(stream).get_summary()
-            except (McapError, ValueError, struct.error, EOFError):
-                summary = None  # no footer or summary: walk the records below
-            stream.seek(0)
-            if summary is not None and summary.statistics is not None:
-                rep.summary_messages = summary.statistics.message_count
+                summary = _read_summary(stream, size, rep)
+            except OSError as err:
+                raise BagReadError(f'Cannot read {path}: {err.strerror or err}') from None
+            schemas: dict[int, Schema] = {}
+            channels: dict[int, Channel] = {}
+            offsets: list[int] = []
+            if summary is not None:
+                if summary.statistics is not None:
+                    rep.summary_messages = summary.statistics.message_count
+                schemas.update(summary.schemas)
                 for schema in summary.schemas.values():
-                    _register_schema(schema, path)
+                    self._register(schema, path, rep)
+                channels.update(summary.channels)
                 for channel in summary.channels.values():
                     self._add_qos(channel)
-                yield from self._read_indexed(stream, path, rep, wanted)
-            else:
-                yield from self._read_walked(stream, size, path, rep, wanted)
+                offsets = [c.chunk_start_offset for c in summary.chunk_indexes]
+            for rec in _walk_records(stream, size, rep, offsets):
+                if isinstance(rec, Schema):
+                    schemas.setdefault(rec.id, rec)
+                    self._register(rec, path, rep)
+                elif isinstance(rec, Channel):
+                    self._add_qos(rec)
+                    channels.setdefault(rec.id, rec)
+                elif isinstance(rec, Metadata):
+                    if rec.name == DZ_METADATA and not self.report.custom_data:
+                        self.report.custom_data = dict(rec.metadata)
+                elif isinstance(rec, Message):
+                    channel = channels.get(rec.channel_id)
+                    schema = schemas.get(channel.schema_id) if channel is not None else None
+                    if channel is None or schema is None:
+                        rep.orphans += 1  # its channel or schema was in a corrupt chunk
+                        continue
+                    if wanted is not None and channel.topic not in wanted:
+                        continue
+                    self.report.topics.setdefault(channel.topic, schema.name)
+                    yield self._count(rep, BagMessage(channel.topic, schema.name, rec.log_time,
+                                                      rec.publish_time, rec.sequence, rec.data))
 
-    def _read_indexed(self, stream: io.BufferedReader, path: Path, rep: FileReport,
-                      wanted: set[str] | None) -> Iterator[BagMessage]:
-        """Messages of a closed file through its summary and indexes."""
+    def _register(self, schema: Schema, path: Path, rep: FileReport) -> None:
+        """Register a schema's types; a schema that does not parse is reported, not raised
+        (its topic's messages then fail to decode, and the analysis says so)."""
         try:
-            if not self.report.custom_data:
-                for meta in make_reader(stream).iter_metadata():
-                    if meta.name == DZ_METADATA:
-                        self.report.custom_data = dict(meta.metadata)
-            stream.seek(0)
-            reader = make_reader(stream, validate_crcs=True)
-            for schema, channel, msg in reader.iter_messages(
-                    topics=list(wanted) if wanted is not None else None):
-                assert schema is not None
-                self.report.topics.setdefault(channel.topic, schema.name)
-                yield self._count(rep, BagMessage(channel.topic, schema.name, msg.log_time,
-                                                  msg.publish_time, msg.sequence, msg.data))
-        except _DECODE_ERRORS as err:
-            raise BagReadError(f'{path}: corrupt although closed, after {rep.messages} '
-                               f'messages: {type(err).__name__}: {err}') from None
-
-    def _read_walked(self, stream: io.BufferedReader, size: int, path: Path, rep: FileReport,
-                     wanted: set[str] | None) -> Iterator[BagMessage]:
-        """Messages of a file without summary, record by record (see :func:`_walk_records`)."""
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        for rec in _walk_records(stream, size, rep):
-            if isinstance(rec, Schema):
-                schemas[rec.id] = rec
-                _register_schema(rec, path)
-            elif isinstance(rec, Channel):
-                self._add_qos(rec)
-                if rec.schema_id in schemas:  # else its schema was in a corrupt chunk
-                    channels[rec.id] = rec
-            elif isinstance(rec, Metadata):
-                if rec.name == DZ_METADATA and not self.report.custom_data:
-                    self.report.custom_data = dict(rec.metadata)
-            elif isinstance(rec, Message) and rec.channel_id in channels:
-                channel = channels[rec.channel_id]
-                if wanted is not None and channel.topic not in wanted:
-                    continue
-                msgtype = schemas[channel.schema_id].name
-                self.report.topics.setdefault(channel.topic, msgtype)
-                yield self._count(rep, BagMessage(channel.topic, msgtype, rec.log_time,
-                                                  rec.publish_time, rec.sequence, rec.data))
+            _register_schema(schema, path)
+        except BagReadError as err:
+            if str(err) not in rep.errors:
+                rep.errors.append(str(err))
 
     def _add_qos(self, channel: Channel) -> None:
         self.offered_qos.setdefault(channel.topic,

@@ -26,6 +26,7 @@ class FileReport:
         errors: Why each of the ``bad_chunks`` was skipped, one line each (byte offset of the
             record and the decoder's message).
         last_log_time: Log time of the last message read (ns), 0 when none.
+        orphans: Messages skipped because their channel or schema record was lost.
     """
 
     path: Path
@@ -36,6 +37,7 @@ class FileReport:
     bad_chunks: int = 0
     errors: list[str] = field(default_factory=list)
     last_log_time: int = 0
+    orphans: int = 0
 
 
 @dataclass
@@ -53,6 +55,10 @@ class BagReport:
         files: Per-file reports.
         read_topics: The topic filter of the last read (None = all); counts are checked
             against the metadata for these only.
+        single_file: The bag was given as one ``.mcap`` file (no ``metadata.yaml`` is
+            expected: a closed file is complete on its own).
+        decode_problems: What the analysis found in the decoded messages (undecodable
+            messages, a topic of an unexpected type, non-finite or absurd values).
     """
 
     path: Path
@@ -64,6 +70,8 @@ class BagReport:
     counts: dict[str, int] = field(default_factory=dict)
     files: list[FileReport] = field(default_factory=list)
     read_topics: set[str] | None = None
+    single_file: bool = False
+    decode_problems: list[str] = field(default_factory=list)
 
     def _expected(self) -> dict[str, int]:
         return {k: v for k, v in self.expected_counts.items()
@@ -72,7 +80,12 @@ class BagReport:
     @property
     def complete(self) -> bool:
         """True when the bag was closed cleanly and every message listed was read."""
-        if not self.has_metadata or not all(f.complete and not f.bad_chunks for f in self.files):
+        if self.decode_problems:
+            return False
+        if not (self.has_metadata or self.single_file):
+            return False
+        if not all(f.complete and not f.bad_chunks and not f.errors and not f.orphans
+                   for f in self.files):
             return False
         return all(self.counts.get(k, 0) == v for k, v in self._expected().items())
 
@@ -80,7 +93,7 @@ class BagReport:
     def problems(self) -> list[str]:
         """Human-readable list of what is missing; empty for a complete bag."""
         out: list[str] = []
-        if not self.has_metadata:
+        if not self.has_metadata and not self.single_file:
             out.append('metadata.yaml missing: the recorder did not close the bag (killed?)')
         for f in self.files:
             if not f.complete:
@@ -91,12 +104,16 @@ class BagReport:
                   and f.summary_messages != f.messages):
                 out.append(f'{f.path.name}: summary lists {f.summary_messages} messages, '
                            f'read {f.messages}')
-            if f.bad_chunks:
+            if f.bad_chunks or f.errors:
                 why = '; '.join(f.errors)
-                out.append(f'{f.path.name}: {f.bad_chunks} corrupt chunk(s) skipped'
+                out.append(f'{f.path}: {f.bad_chunks} corrupt record(s) or chunk(s) skipped'
                            + (f' ({why})' if why else ''))
+            if f.orphans:
+                out.append(f'{f.path.name}: {f.orphans} messages skipped: their channel or '
+                           'schema record was lost')
         for topic, expected in self._expected().items():
             got = self.counts.get(topic, 0)
             if got != expected:
                 out.append(f'{topic}: metadata lists {expected} messages, read {got}')
+        out.extend(self.decode_problems)
         return out

@@ -256,7 +256,7 @@ class BagWriter:
         self._stream = open(path, 'xb')  # noqa: SIM115 (closed in _finish_file)
         self._mcap = McapWriter(self._stream, chunk_size=self.chunk_size,
                                 compression=self._compression, index_types=IndexType.ALL,
-                                enable_crcs=True)
+                                enable_crcs=True, enable_data_crcs=True)
         self._mcap.start(profile='ros2', library='dz_servo')
         # Written first, outside any chunk, so a killed recording still says how it was made.
         self._mcap.add_metadata('ROS_DISTRO', {'ROS_DISTRO': 'jazzy'})

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from dz_control.fileio import check_writable
 from dz_control.identification.bagfile import read_sweep_bag
 from dz_control.identification.config import IdentifyConfig, identify_config
 from dz_control.identification.fit import identify
@@ -58,7 +59,8 @@ class BagIdentification:
 
 
 def identify_from_bag(bag: str | os.PathLike[str],
-                      params: Mapping[str, Any] | IdentifyConfig) -> BagIdentification:
+                      params: Mapping[str, Any] | IdentifyConfig, *,
+                      overwrite: bool = False) -> BagIdentification:
     """Fit a recorded sweep (``joint_states`` + ``drive/command``) and write ``output``.
 
     Same steps and the same file as the live node after its sweep: the bag's samples of the
@@ -73,6 +75,7 @@ def identify_from_bag(bag: str | os.PathLike[str],
             :func:`~dz_control.identification.config.identify_defaults`, missing ones take
             their defaults), or the :class:`~dz_control.identification.config.IdentifyConfig`
             :func:`~dz_control.identification.config.identify_config` made of them.
+        overwrite: Replace an existing ``output`` file (``--force``).
 
     Returns:
         The fit, the samples, the joint, the parameters and the file written.
@@ -81,9 +84,12 @@ def identify_from_bag(bag: str | os.PathLike[str],
         ParameterError: an invalid parameter (named), or an ``output`` in a missing directory.
         IdentificationError: the bag cannot be read, lacks the topics or the joint, or its data
             cannot support a fit (the message says what to change).
+        OutputExistsError: ``output`` exists and ``overwrite`` is False (checked first).
         OSError: the parameter file could not be written.
     """
     config = params if isinstance(params, IdentifyConfig) else identify_config(params)
+    if config.output:
+        check_writable(config.output, overwrite=overwrite)
     record, joint = read_sweep_bag(bag, joint=config.joint)
     sweep_sim_s = float(np.ptp(record.command_t))
     header = (f'bag: {bag}, joint {joint!r}, {len(record.command_t)} commands over '
@@ -91,6 +97,7 @@ def identify_from_bag(bag: str | os.PathLike[str],
     fit = identify(record, config.schedule.settle_s, **config.fit_options)
     output = None
     if config.output:
-        output = write_parameter_file(config.output, fit, config.controller_node, header=header)
+        output = write_parameter_file(config.output, fit, config.controller_node, header=header,
+                                      overwrite=overwrite)
     return BagIdentification(fit=fit, record=record, joint=joint, config=config, header=header,
                              output=output)

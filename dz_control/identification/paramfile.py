@@ -30,7 +30,8 @@ def _yaml_float(x: float) -> str:
 def write_parameter_file(path: str | os.PathLike[str], fit: DeadZoneFit,
                          node_name: str = 'controller',
                          header: Sequence[str] = (),
-                         extra: Mapping[str, float] | None = None) -> Path:
+                         extra: Mapping[str, float] | None = None, *,
+                         overwrite: bool = False) -> Path:
     """Write a ROS 2 parameter file setting the controller's dead-zone estimates, atomically.
 
     The file has one section ``<node_name>: ros__parameters:`` with ``deadzone.m_p``,
@@ -47,6 +48,8 @@ def write_parameter_file(path: str | os.PathLike[str], fit: DeadZoneFit,
         node_name: Section name (the controller node's name).
         header: Extra comment lines (e.g. the data source).
         extra: Further float parameters for the same section.
+        overwrite: Replace an existing file (``--force``); else an existing ``path`` (a
+            scenario file, say) is an :class:`~dz_control.errors.OutputExistsError`.
 
     Returns:
         The path written.
@@ -67,6 +70,6 @@ def write_parameter_file(path: str | os.PathLike[str], fit: DeadZoneFit,
     directory = path.parent if str(path.parent) else Path('.')
     if not directory.is_dir():
         raise ParameterError(f'output directory {directory} does not exist')
-    write_text_atomic(path, text, make_parents=False)
+    write_text_atomic(path, text, make_parents=False, overwrite=overwrite)
     return path
 

@@ -36,7 +36,6 @@ from typing import Any
 
 import numpy as np
 import rclpy
-import yaml
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -46,9 +45,11 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
 from dz_control.errors import IdentificationError
+from dz_control.fileio import check_writable
 from dz_control.identification import (DeadZoneFit, SweepRecord, identify, identify_config,
                                        identify_defaults, identify_from_bag,
                                        write_parameter_file)
+from dz_control.paramyaml import load_param_text
 from dz_control.scenario import load_scenario
 from dz_plant.errors import EXIT_FAILED, EXIT_OK, DzServoError, ParameterError, report_error
 from dz_plant.ros.params import SchemaNode
@@ -89,9 +90,13 @@ class IdentifyNode(SchemaNode):
 
     def __init__(self, node_name: str = _NODE_NAME,
                  parameter_overrides: Mapping[str, Any] | list[Any] | None = None,
-                 offline: bool = False, **kwargs: Any) -> None:
+                 offline: bool = False, overwrite: bool = False, **kwargs: Any) -> None:
         super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
         self.config = identify_config(self.declare_checked_schema(identify_defaults()))
+        # An existing output file (a scenario file, say) is refused before the sweep, not after.
+        self.overwrite = overwrite
+        if self.config.output:
+            check_writable(self.config.output, overwrite=overwrite)
         # Parameters are read once: a sweep half run with other settings would be meaningless.
         self.add_on_set_parameters_callback(self._refuse_changes)
         self.schedule = self.config.schedule
@@ -302,7 +307,7 @@ class IdentifyNode(SchemaNode):
         if self.config.output:
             try:
                 path = write_parameter_file(self.config.output, fit, self.config.controller_node,
-                                            header=header)
+                                            header=header, overwrite=self.overwrite)
             except (OSError, ParameterError) as err:
                 self._fail(f'could not write output {self.config.output}: {err}', unlock=False)
                 return
@@ -344,18 +349,11 @@ def _ros_tokens(argv: Sequence[str]) -> list[str]:
 
 
 def _rule_value(name: str, text: str) -> Any:
-    """The value of a ``-p name:=text`` rule: YAML, and unquoted numbers as rcl reads them."""
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ParameterError(f'-p {name}:={text}: {err}') from None
-    if isinstance(value, str) and text.strip()[:1] not in ('"', "'"):
-        # rcl reads unquoted numbers with strtoll/strtod: 1e-3 is a double (YAML 1.1: a string).
-        for number in (lambda x: int(x, 0), float):
-            try:
-                return number(text.strip())
-            except ValueError:
-                pass
+    """The value of a ``-p name:=text`` rule, read as rcl reads it (:mod:`dz_control.paramyaml`:
+    unquoted ``1e-3`` is a double, ``010`` the integer 8)."""
+    value = load_param_text(text, f'-p {name}:={text}')
+    if value is None:
+        raise ParameterError(f'-p {name}:={text}: no value')
     return value
 
 
@@ -444,19 +442,21 @@ def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
                     'through.')
     parser.add_argument('--output', '-o', metavar='PATH',
                         help='parameter file to write (overrides the output parameter)')
+    parser.add_argument('--force', action='store_true',
+                        help='replace an existing output file (refused otherwise)')
     parser.add_argument('--from-bag', metavar='BAG',
                         help='fit a recorded sweep (joint_states + drive/command) instead of '
                              'running one; no ROS node is started')
     return parser.parse_args(list(argv))
 
 
-def _from_bag(bag: str, argv: Sequence[str], output: str | None) -> int:
+def _from_bag(bag: str, argv: Sequence[str], output: str | None, force: bool = False) -> int:
     """``--from-bag``: fit the recorded sweep without rclpy.init or a node."""
     try:
         values = offline_parameters(argv)
         if output:
             values['output'] = output
-        result = identify_from_bag(bag, values)
+        result = identify_from_bag(bag, values, overwrite=force)
     except (DzServoError, OSError, KeyboardInterrupt) as err:
         return report_error('identify', err)
     for line in result.lines:
@@ -469,13 +469,13 @@ def _from_bag(bag: str, argv: Sequence[str], output: str | None) -> int:
     return EXIT_OK
 
 
-def _sweep(argv: Sequence[str], output: str | None) -> int:
+def _sweep(argv: Sequence[str], output: str | None, force: bool = False) -> int:
     """The live sweep: the node in a single-threaded executor until it has concluded."""
     context = rclpy.context.Context()
     rclpy.init(args=list(argv), context=context)
     overrides = {'output': output} if output else None
     try:
-        node = IdentifyNode(parameter_overrides=overrides, context=context)
+        node = IdentifyNode(parameter_overrides=overrides, context=context, overwrite=force)
     except ParameterError as err:
         rclpy.try_shutdown(context=context)
         return report_error('identify', err)
@@ -514,8 +514,8 @@ def main(args: list[str] | None = None) -> int:
     except SystemExit as err:      # argparse: --help (0) or bad arguments (2)
         return int(err.code or 0)
     if options.from_bag:
-        return _from_bag(options.from_bag, argv, options.output)
-    return _sweep(argv, options.output)
+        return _from_bag(options.from_bag, argv, options.output, options.force)
+    return _sweep(argv, options.output, options.force)
 
 
 if __name__ == '__main__':

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from dz_control.errors import report_error
-from dz_control.fileio import write_json_atomic
+from dz_control.fileio import check_writable, write_json_atomic
 from dz_control.ros.compose import SUMMARY_KEYS, RunResult, identify_deadzone, run_scenario
 from dz_control.scenario import apply_overrides, load_scenario, scenario_path
 from dz_plant.errors import DzServoError, ParameterError
@@ -42,8 +42,27 @@ def _apply_overrides(sections: dict[str, dict[str, Any]], args: argparse.Namespa
     duration = run.get('duration_s', 10.0)
     if not isinstance(duration, (int, float)) or not (math.isfinite(duration) and duration > 0):
         raise ParameterError(f'run.duration_s must be > 0, got {duration!r}')
+    rate = plant.get('rate_hz', 2000.0)
+    if isinstance(rate, (int, float)) and rate > 0 and duration * rate < 1:
+        raise ParameterError(f'run.duration_s = {duration!r} s is less than one sample at '
+                             f'plant.rate_hz = {rate!r} Hz: the run would have zero steps')
+    if not (math.isfinite(args.stall_timeout) and args.stall_timeout > 0):
+        raise ParameterError(f'--stall-timeout must be > 0 s, got {args.stall_timeout!r}')
     run['duration_s'] = float(duration)
     plant['duration_s'] = float(duration)
+
+
+def _run_dir(out: str | None, name: str) -> Path:
+    """The new run folder: ``--out DIR`` itself when DIR does not exist yet, else a new
+    ``DIR/<scenario>-<UTC time>`` inside it (``--out .`` never writes ``./summary.json``);
+    ``bags/<scenario>-<UTC time>`` without ``--out``."""
+    stamp = datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')
+    if not out:
+        return Path('bags') / f'{name}-{stamp}'
+    base = Path(out)
+    if base.exists() and not base.is_dir():
+        raise ParameterError(f'--out {base} is a file; give a directory')
+    return base / f'{name}-{stamp}' if base.exists() else base
 
 
 def format_summary(result: RunResult) -> str:
@@ -80,7 +99,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--set', action='append', metavar='NODE.PARAM=VALUE',
                    help='override any parameter, e.g. --set controller.k_dz=200 (repeatable)')
     p.add_argument('--json', metavar='PATH', help='write the summary as JSON (atomically)')
-    p.add_argument('--out', metavar='DIR', help='output directory (default bags/<scenario>-<UTC>)')
+    p.add_argument('--out', metavar='DIR',
+                   help='run folder to create (default bags/<scenario>-<UTC>); when DIR exists, a '
+                        'new <scenario>-<UTC> folder inside it')
+    p.add_argument('--force', action='store_true', help='replace an existing --json file')
     p.add_argument('--no-record', action='store_true', help='do not write a run directory')
     p.add_argument('--identify', action='store_true',
                    help='commission first: identify the dead-zone on the blocked rotor, then run '
@@ -95,13 +117,14 @@ def main(argv: Sequence[str]) -> int:
     :mod:`dz_plant.errors` (0 success, 1 run failed, 2 invalid parameter)."""
     args = _parser().parse_args(list(argv))
     try:
+        if args.json:
+            check_writable(args.json, overwrite=args.force, what='--json')
         sections = load_scenario(args.scenario)
         _apply_overrides(sections, args)
         name = Path(args.scenario).stem if scenario_path(args.scenario).exists() else args.scenario
         out_dir = None
         if not args.no_record:
-            stamp = datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')
-            out_dir = Path(args.out) if args.out else Path('bags') / f'{name}-{stamp}'
+            out_dir = _run_dir(args.out, name)
         identified = None
         if args.identify:
             # Written beside, not into, the run directory: the bag writer creates that one.
@@ -140,12 +163,15 @@ def main(argv: Sequence[str]) -> int:
               f'{conf["tracking_rmse"]:.4e}, max {conf["max_error"]:.4e}; with identified '
               f'estimates (above): RMSE {result.summary["tracking_rmse"]:.4e}')
     summary = {k: result.summary[k] for k in result.summary}
-    if result.out_dir is not None:
-        write_json_atomic(result.out_dir / 'summary.json', summary)
-        print(f'outputs: {result.out_dir}/ (rosbag2 MCAP bag + summary.json); analyze with '
-              f'dz-analyze {result.out_dir}')
-    if args.json:
-        write_json_atomic(args.json, summary)
-        print(f'summary JSON: {args.json}')
+    try:
+        if result.out_dir is not None:
+            write_json_atomic(result.out_dir / 'summary.json', summary)
+            print(f'outputs: {result.out_dir}/ (rosbag2 MCAP bag + summary.json); analyze with '
+                  f'dz-analyze {result.out_dir}')
+        if args.json:
+            write_json_atomic(args.json, summary, overwrite=args.force)
+            print(f'summary JSON: {args.json}')
+    except (DzServoError, OSError) as err:
+        return report_error('dz-run', err)
     return 0
 

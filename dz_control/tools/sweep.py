@@ -10,7 +10,7 @@ import sys
 from collections.abc import Sequence
 
 from dz_control.distributed import CONNECT_TIMEOUT_S, dask_client
-from dz_control.fileio import write_json_atomic
+from dz_control.fileio import check_writable, write_json_atomic
 from dz_control.scenario import apply_overrides, load_scenario
 from dz_control.sweep import PRESETS, Distribution, parse_distribution, sweep
 from dz_plant.errors import DzServoError, ParameterError, report_error
@@ -52,6 +52,7 @@ def _sweep_parser() -> argparse.ArgumentParser:
     p.add_argument('--connect-timeout', type=float, default=CONNECT_TIMEOUT_S, metavar='S',
                    help=f'seconds to wait for --scheduler to answer ({CONNECT_TIMEOUT_S:g})')
     p.add_argument('--json', default=None, metavar='PATH', help='write the result as JSON')
+    p.add_argument('--force', action='store_true', help='replace an existing --json file')
     return p
 
 
@@ -73,6 +74,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     args = _sweep_parser().parse_args(argv)
     try:
+        if args.json:
+            check_writable(args.json, overwrite=args.force)
         sections = {k: dict(v) for k, v in load_scenario(args.scenario).items()}
         apply_overrides(sections, controller=args.controller, inverse=args.inverse,
                         sets=args.set or [])
@@ -102,6 +105,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     result.scenario = args.scenario
     print(result.table())
     if args.json:
-        write_json_atomic(args.json, result.to_json())
+        try:
+            write_json_atomic(args.json, result.to_json(), overwrite=args.force)
+        except (DzServoError, OSError) as err:
+            return report_error('dz-run sweep', err)
         print(f'wrote {args.json}')
     return 0

@@ -207,13 +207,14 @@ def test_corrupt_chunk_of_truncated_file_is_skipped_and_reported(run2s, tmp_path
     messages = reader.read_all()
     rep = reader.report.files[0]
     assert rep.bad_chunks == 1 and len(rep.errors) == 1
-    assert rep.errors[0].startswith(f'record at byte {start}: ')
+    assert rep.errors[0].startswith(f'chunk at byte {start}: ')
     assert messages and not reader.report.complete
-    assert any('1 corrupt chunk(s) skipped (record at byte' in p
+    assert any(f'1 corrupt record(s) or chunk(s) skipped (chunk at byte {start}' in p
                for p in reader.report.problems)
 
 
-def test_corrupt_chunk_of_closed_file_is_a_read_error(run2s, tmp_path):
+def test_corrupt_chunk_of_closed_file_is_skipped_and_the_rest_read(run2s, tmp_path):
+    """A closed file: the corrupt chunk is reported by file and offset, the others are read."""
     src = run2s.path / 'run2s_0.mcap'
     data = bytearray(src.read_bytes())
     start, length = _second_chunk(src)
@@ -221,8 +222,14 @@ def test_corrupt_chunk_of_closed_file_is_a_read_error(run2s, tmp_path):
     data[middle:middle + 64] = bytes(64)
     path = tmp_path / 'corrupt.mcap'
     path.write_bytes(bytes(data))
-    with pytest.raises(BagReadError, match='corrupt although closed'):
-        BagReader(path).read_all()
+    reader = BagReader(path)
+    messages = reader.read_all()
+    whole = BagReader(src).read_all()
+    assert 0 < len(messages) < len(whole)
+    assert not reader.report.complete
+    assert any(str(path) in p and f'chunk at byte {start}' in p for p in reader.report.problems)
+    assert any(f'summary lists {len(whole)} messages, read {len(messages)}' in p
+               for p in reader.report.problems)
 
 
 def test_unreadable_input_raises_bag_read_error(tmp_path):

@@ -376,7 +376,7 @@ def test_parameter_file_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
 
     monkeypatch.setattr(os, 'replace', failing_replace)
     with pytest.raises(OSError, match='disk full'):
-        write_parameter_file(target, _paper_fit())
+        write_parameter_file(target, _paper_fit(), overwrite=True)
     assert target.read_text() == 'previous: content\n'
     assert [p.name for p in tmp_path.iterdir()] == ['dz.yaml']
 

@@ -36,7 +36,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from dz_control.bag import BagWriter
 from dz_control.errors import report_error
-from dz_control.fileio import write_json_atomic
+from dz_control.fileio import check_writable, write_json_atomic
 from dz_control.ros.compose import run_scenario
 from dz_control.ros.probes import lockstep_trivial_once, realtime_once, recording_once
 from dz_control.scenario import apply_overrides, load_scenario
@@ -218,6 +218,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``dz-bench``; returns the exit code (:mod:`dz_plant.errors`)."""
     p = argparse.ArgumentParser(prog='dz-bench', description=__doc__.split('\n\n')[0])
     p.add_argument('--json', metavar='PATH', help='write all figures as JSON (atomically)')
+    p.add_argument('--force', action='store_true', help='replace an existing --json file')
     p.add_argument('--repeats', type=int, default=3, help='runs per figure (median reported)')
     p.add_argument('--realtime-s', type=float, default=30.0, help='wall seconds per realtime run')
     p.add_argument('--lockstep-s', type=float, default=10.0, help='sim seconds per lockstep run')
@@ -227,6 +228,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                    help='override a parameter of the benchmarked runs (repeatable)')
     args = p.parse_args(argv)
+    if args.json:
+        try:
+            check_writable(args.json, overwrite=args.force)
+        except DzServoError as err:
+            return report_error('dz-bench', err)
     _OVERRIDES.extend(args.set)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     sections = args.only or ['offline', 'lockstep', 'recording', 'realtime']
@@ -274,7 +280,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     results['machine']['total_s'] = time.monotonic() - t0
     _print_table(results)
     if args.json:
-        write_json_atomic(args.json, results)
+        try:
+            write_json_atomic(args.json, results, overwrite=args.force)
+        except (DzServoError, OSError) as err:
+            return report_error('dz-bench', err)
         print(f'figures: {args.json}')
     return 0
 

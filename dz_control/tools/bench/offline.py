@@ -266,6 +266,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--duration', type=float, default=10.0, help='sim time per run (s)')
     p.add_argument('--ns', default='1,100,1000', help='batch sizes, comma separated')
     p.add_argument('--json', default=None, metavar='PATH')
+    p.add_argument('--force', action='store_true', help='replace an existing --json file')
     args = p.parse_args(argv)
     single = bench_single_run(args.repeats, args.duration)
     batch = bench_batch([int(v) for v in args.ns.split(',')], args.repeats, args.duration)
@@ -278,7 +279,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'batch target {BATCH_TARGET:g} run-s/s at N = {batch["batch_n"]}: '
           f'{"met" if batch["met"] else "missed"}')
     if args.json:
-        write_json_atomic(args.json, {'offline': {
+        write_json_atomic(args.json, overwrite=args.force, data={'offline': {
             'single_run_realtime_factor': f, 'batch_run_seconds_per_s':
                 batch['batch_run_seconds_per_s'], 'batch_by_n': batch['batch_by_n']}})
     return 0

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from dz_control.errors import DzControlError, RunError
+from dz_control.errors import DzControlError, OutputExistsError, RunError
 from dz_control.fileio import write_json_atomic
 from dz_control.ros.compose import identify_deadzone
 from dz_control.scenario import load_scenario
@@ -58,7 +58,7 @@ def _strip_walls(x: Any) -> Any:
 
 
 def reproduce(out: Path, bag_dir: Path, *, log: Callable[[str], None] = print,
-              parallel: bool = True) -> dict[str, Any]:
+              parallel: bool = True, force: bool = False) -> dict[str, Any]:
     """Run everything, write ``out/REPORT.md``, ``out/results.json`` and the figures.
 
     Args:
@@ -68,11 +68,17 @@ def reproduce(out: Path, bag_dir: Path, *, log: Callable[[str], None] = print,
         parallel: Run the offline work
             (:func:`~dz_control.tools.reproduce.robustness.offline_work`) in a worker process
             while the lockstep runs go.
+        force: Replace a previous report in ``out`` (REPORT.md, results.json, PNGs); without
+            it a previous report is an :class:`~dz_control.errors.OutputExistsError`.
 
     Returns:
         ``results.json``'s content.
     """
     t_start = time.monotonic()
+    old = [p.name for p in (out / 'REPORT.md', out / 'results.json') if p.exists()]
+    if old and not force:
+        raise OutputExistsError(f'{out} holds a report ({", ".join(old)}); use --force to '
+                                'replace it')
     if bag_dir.exists():
         raise ParameterError(f'bag directory {bag_dir} already exists: give a new one')
     bag_dir.mkdir(parents=True)
@@ -151,7 +157,7 @@ def reproduce(out: Path, bag_dir: Path, *, log: Callable[[str], None] = print,
     timing = {'total_s': time.monotonic() - t_start, 'ros_s': ros_s, 'identify_s': identify_s,
               'offline_s': offline['wall_s'], 'figures_s': figures_s}
     write_report(out, results, _clean(extra), ident, figs, timing, bag_dir)
-    write_json_atomic(out / 'results.json', results)
+    write_json_atomic(out / 'results.json', results, overwrite=True)
     return results
 
 
@@ -169,6 +175,8 @@ def _parser() -> argparse.ArgumentParser:
                    help='bag directory, must not exist (default bags/reproduce-<UTC>)')
     p.add_argument('--serial', action='store_true',
                    help='run the robustness sweep after the lockstep runs, not in parallel')
+    p.add_argument('--force', action='store_true',
+                   help='replace a previous report in --out (REPORT.md, results.json, PNGs)')
     return p
 
 
@@ -180,7 +188,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.monotonic()
     print(f'dz-run reproduce: report in {args.out}/, bags in {bag_dir}/')
     try:
-        results = reproduce(args.out, bag_dir, parallel=not args.serial)
+        results = reproduce(args.out, bag_dir, parallel=not args.serial, force=args.force)
     except ParameterError as err:
         print(f'dz-run reproduce: invalid parameter: {err}', file=sys.stderr)
         return 2
