@@ -50,7 +50,7 @@ from dz_plant.kernels.jit import inline_kernel, kernel
 
 __all__ = ['AFRC', 'ARC', 'BACKSTEPPING', 'CC_HEADER', 'CONTROLLER_IDS', 'CS_SIZE', 'OUT_HEADER',
            'PDDZ', 'PD_GRAVITY', 'STATUS_EFFORT', 'STATUS_LAYOUT', 'STATUS_OK', 'STATUS_STATE',
-           'control_reset', 'control_step']
+           'control_reset', 'control_sample', 'control_step', 'layout_ok']
 
 #: Controller ids (the ``controller`` parameter).
 PD_GRAVITY, PDDZ, BACKSTEPPING, ARC, AFRC = range(1, 6)
@@ -73,8 +73,9 @@ STATUS_LAYOUT = 4
 
 
 @kernel
-def _layout_ok(cc: np.ndarray, cs: np.ndarray, position: np.ndarray, velocity: np.ndarray,
-               out: np.ndarray) -> bool:
+def layout_ok(cc: np.ndarray, cs: np.ndarray, position: np.ndarray, velocity: np.ndarray,
+              out: np.ndarray) -> bool:
+    """Whether the ids are known and every array is as long as the layout needs."""
     if cc.shape[0] < CC_HEADER or cs.shape[0] < CS_SIZE:
         return False
     ctrl = int(cc[CC_CONTROLLER])
@@ -115,8 +116,17 @@ def control_step(cc: np.ndarray, cs: np.ndarray, t: float, position: np.ndarray,
     Returns:
         The status bits (:data:`STATUS_OK` = 0 when all is finite).
     """
-    if not _layout_ok(cc, cs, position, velocity, out):
+    if not layout_ok(cc, cs, position, velocity, out):
         return STATUS_LAYOUT
+    return control_sample(cc, cs, t, position, velocity, dt, out)
+
+
+@inline_kernel
+def control_sample(cc: np.ndarray, cs: np.ndarray, t: float, position: np.ndarray,
+                   velocity: np.ndarray, dt: float, out: np.ndarray) -> int:
+    """:func:`control_step` on blocks already checked by :func:`layout_ok`: the compiled loop
+    checks once per run, not per sample (the check is a call with five arrays; measured ~30 ns
+    of the ~300 ns control step in the loop)."""
     o = int(cc[CC_REF])
     x_d, xd_dot, xd_ddot = reference_sample(cc[o:], t)
     ctrl = int(cc[CC_CONTROLLER])

@@ -19,7 +19,7 @@ import numpy as np
 
 from dz_control.kernels.metrics import summarize
 from dz_control.kernels.control import (OUT_HEADER, O_EFFORT, O_ERROR, O_REFERENCE, O_VOLTAGE,
-                                        STATUS_EFFORT, control_step)
+                                        STATUS_EFFORT, control_sample, layout_ok)
 from dz_plant.kernels.jit import kernel, parallel_kernel
 from dz_plant.kernels.plant import (C_DT, C_NJ, C_NX, S_EFFORT, S_HEADER, S_STEP,
                                     S_VOLTAGE, plant_step)
@@ -58,18 +58,23 @@ def closed_loop(c: np.ndarray, s: np.ndarray, buf: np.ndarray, cc: np.ndarray, c
 
     Returns:
         ``(samples run, status)``: ``status`` 0, :data:`DIVERGED` (the sample that produced a
-        non-finite command is not applied, as the plant node would reject it) or
+        non-finite command is not applied, as the plant node would reject it; blocks that do
+        not fit the law's layout give no command at all, ``(0, DIVERGED)``) or
         :data:`PLANT_FAILED`.
     """
     nx, nj = int(c[C_NX]), int(c[C_NJ])
     dt = c[C_DT]
     full = rec.shape[1] > 3
     pos0 = S_HEADER + nx
+    position = s[pos0:pos0 + nj]
+    velocity = s[pos0 + nj:pos0 + 2 * nj]
+    # The views and the layout hold for the whole run: checked once (control_step checks
+    # per call).
+    if not layout_ok(cc, cs, position, velocity, out):
+        return 0, DIVERGED
     for k in range(rec.shape[0]):
         t = s[S_STEP] * dt
-        position = s[pos0:pos0 + nj]
-        velocity = s[pos0 + nj:pos0 + 2 * nj]
-        status = control_step(cc, cs, t, position, velocity, dt, out)
+        status = control_sample(cc, cs, t, position, velocity, dt, out)
         voltage = out[O_VOLTAGE]
         if status & STATUS_EFFORT or not np.isfinite(voltage):
             return k, DIVERGED

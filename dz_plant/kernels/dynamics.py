@@ -15,17 +15,20 @@ from typing import Any
 import numba
 import numpy as np
 
-from dz_plant.kernels.delay import delay_example_1_dynamics, delay_example_2_dynamics
+from dz_plant.kernels.delay import delay_example_1_derivative, delay_example_2_derivative
 from dz_plant.kernels.jit import inline_kernel, kernel
-from dz_plant.kernels.pendulum import CART, FURUTA, pendulum_dynamics
-from dz_plant.kernels.pmsm import pmsm_dynamics
+from dz_plant.kernels.pendulum import CART, FURUTA, pendulum_derivative
+from dz_plant.kernels.pmsm import pmsm_derivative
 
-__all__ = ['MODEL_IDS', 'dynamics', 'dynamics_rows', 'python_model_id']
+__all__ = ['FAST_STATES', 'MODEL_IDS', 'derivative', 'dynamics', 'dynamics_rows', 'python_model_id']
 
 #: Model name -> kernel id.
 MODEL_IDS = {'pmsm': 0, 'cart_pendulum': 1, 'furuta': 2, 'delay_example_1': 3,
              'delay_example_2': 4}
 
+
+#: Most states a built-in model has: :func:`derivative` carries this many scalars.
+FAST_STATES = 4
 
 _PYTHON_MODELS: list[Any] = []
 
@@ -55,9 +58,36 @@ def _call_python_model(model: int, t: float, x: np.ndarray, u: float, xd: np.nda
 
 
 @inline_kernel
+def derivative(model: int, t: float, x0: float, x1: float, x2: float, x3: float, u: float,
+               xd: np.ndarray, p: np.ndarray) -> tuple[float, float, float, float]:
+    """``x'`` of the built-in model ``model`` (:data:`MODEL_IDS`, ``>= 0``) at time ``t`` (s),
+    the state held as four scalars (``x0..x3``, SI units; a shorter state is padded with 0.0
+    and gets 0.0 slopes there): the plant step keeps the state in locals through the RK4
+    stages with this form (see :mod:`dz_plant.kernels.plant`).
+
+    Args:
+        u: Actuator effort after the dead-zone (N m, N or 1).
+        xd: ``x(t - tau)`` for the delay models (ignored by the others), shape ``(n_states,)``.
+        p: The model's parameter block.
+    """
+    if model == 0:
+        d0, d1 = pmsm_derivative(t, x0, x1, u, p)
+        return d0, d1, 0.0, 0.0
+    if model == 1:
+        return pendulum_derivative(CART, x1, x2, x3, u, p)
+    if model == 2:
+        return pendulum_derivative(FURUTA, x1, x2, x3, u, p)
+    if model == 3:
+        d0, d1, d2 = delay_example_1_derivative(t, x0, x1, x2, u, xd, p)
+        return d0, d1, d2, 0.0
+    return delay_example_2_derivative(t, x0, x1, x2, x3, u, xd, p)
+
+
+@inline_kernel
 def dynamics(model: int, t: float, x: np.ndarray, u: float, xd: np.ndarray, p: np.ndarray,
              out: np.ndarray) -> None:
-    """``out = x'`` of model ``model`` (:data:`MODEL_IDS`) at time ``t`` (s).
+    """``out = x'`` of model ``model`` (:data:`MODEL_IDS`, or a Python model's negative id) at
+    time ``t`` (s): the array form of :func:`derivative`.
 
     Args:
         model: Kernel id.
@@ -70,16 +100,12 @@ def dynamics(model: int, t: float, x: np.ndarray, u: float, xd: np.ndarray, p: n
     """
     if model < 0:
         _call_python_model(model, t, x, u, xd, out)
-    elif model == 0:
-        pmsm_dynamics(t, x, u, xd, p, out)
-    elif model == 1:
-        pendulum_dynamics(CART, x, u, p, out)
-    elif model == 2:
-        pendulum_dynamics(FURUTA, x, u, p, out)
-    elif model == 3:
-        delay_example_1_dynamics(t, x, u, xd, p, out)
-    else:
-        delay_example_2_dynamics(t, x, u, xd, p, out)
+        return
+    n = x.shape[0]
+    d = derivative(model, t, x[0], x[1] if n > 1 else 0.0, x[2] if n > 2 else 0.0,
+                   x[3] if n > 3 else 0.0, u, xd, p)
+    for i in range(n):
+        out[i] = d[i]
 
 
 @kernel

@@ -13,7 +13,7 @@ import numpy as np
 from dz_plant.kernels.jit import inline_kernel, kernel
 
 __all__ = ['HISTORY_EPS', 'history_capacity', 'history_push', 'history_read', 'rk4_combine',
-           'rk4_stage']
+           'rk4_next', 'rk4_point', 'rk4_stage']
 
 #: Grid-snapping tolerance of :func:`history_read`, in substeps.
 HISTORY_EPS = 1e-9
@@ -25,19 +25,30 @@ def history_capacity(tau: float, h: float) -> int:
 
 
 @inline_kernel
+def rk4_point(x: float, c: float, k: float) -> float:
+    """``x + c k`` (``c`` is ``h/2`` or ``h``): one component of the state at an RK4 stage."""
+    return x + c * k
+
+
+@inline_kernel
+def rk4_next(x: float, h: float, k1: float, k2: float, k3: float, k4: float) -> float:
+    """``x + h/6 (k1 + 2 k2 + 2 k3 + k4)``: one component of the classical RK4 step."""
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@inline_kernel
 def rk4_stage(x: np.ndarray, c: float, k: np.ndarray, out: np.ndarray) -> None:
-    """``out = x + c k`` (``c`` is ``h/2`` or ``h``): the state at an RK4 stage."""
+    """:func:`rk4_point` over arrays: ``out = x + c k``."""
     for i in range(x.shape[0]):
-        out[i] = x[i] + c * k[i]
+        out[i] = rk4_point(x[i], c, k[i])
 
 
 @inline_kernel
 def rk4_combine(x: np.ndarray, h: float, k1: np.ndarray, k2: np.ndarray, k3: np.ndarray,
                 k4: np.ndarray, out: np.ndarray) -> None:
-    """``out = x + h/6 (k1 + 2 k2 + 2 k3 + k4)``: the classical RK4 step from the four slopes."""
-    c = h / 6.0
+    """:func:`rk4_next` over arrays: the classical RK4 step from the four slopes."""
     for i in range(x.shape[0]):
-        out[i] = x[i] + c * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        out[i] = rk4_next(x[i], h, k1[i], k2[i], k3[i], k4[i])
 
 
 @kernel

@@ -20,7 +20,7 @@ import numpy as np
 from dz_plant.kernels.jit import inline_kernel, kernel
 
 __all__ = ['CART_PARAMS', 'FURUTA_PARAMS', 'CART', 'FURUTA', 'pendulum_coriolis',
-           'pendulum_coriolis_bar', 'pendulum_damping', 'pendulum_dynamics', 'pendulum_gravity',
+           'pendulum_coriolis_bar', 'pendulum_damping', 'pendulum_derivative', 'pendulum_gravity',
            'pendulum_mass_gradient', 'pendulum_mass_matrix', 'pendulum_n_vector',
            'pendulum_terms']
 
@@ -121,18 +121,14 @@ def pendulum_n_vector(kind: int, th: float, qd0: float, qd1: float,
 
 
 @inline_kernel
-def pendulum_dynamics(kind: int, x: np.ndarray, u: float, p: np.ndarray,
-                      out: np.ndarray) -> None:
-    """``out = [q', M^-1 ([u, 0] - C q' - G - B q')]`` for ``x = [q1, q2, q1', q2']``;
-    ``u`` on the actuated joint 0 (N or N m)."""
-    th, qd0, qd1 = x[1], x[2], x[3]
+def pendulum_derivative(kind: int, th: float, qd0: float, qd1: float, u: float,
+                        p: np.ndarray) -> tuple[float, float, float, float]:
+    """``x' = [q', M^-1 ([u, 0] - C q' - G - B q')]`` for ``x = [q1, th, q1', th']`` (only
+    ``th`` and the velocities enter); ``u`` on the actuated joint 0 (N or N m)."""
     c0, c1, _, _ = pendulum_terms(kind, th, qd0, qd1, p)
     b0, b1 = pendulum_damping(kind, p)
     rhs0 = -c0 - 0.0 - b0 * qd0 + u
     rhs1 = -c1 - pendulum_gravity(kind, th, p) - b1 * qd1
     m11, m12, m22 = pendulum_mass_matrix(kind, th, p)
     det = m11 * m22 - m12 * m12
-    out[0] = qd0
-    out[1] = qd1
-    out[2] = (m22 * rhs0 - m12 * rhs1) / det
-    out[3] = (m11 * rhs1 - m12 * rhs0) / det
+    return qd0, qd1, (m22 * rhs0 - m12 * rhs1) / det, (m11 * rhs1 - m12 * rhs0) / det

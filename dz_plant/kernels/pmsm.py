@@ -11,7 +11,7 @@ import numpy as np
 
 from dz_plant.kernels.jit import inline_kernel
 
-__all__ = ['PMSM_PARAMS', 'pmsm_dynamics', 'pmsm_unstructured_torque']
+__all__ = ['PMSM_PARAMS', 'pmsm_derivative', 'pmsm_unstructured_torque']
 
 #: Order of the PMSM parameter block (the fields of ``PMSMParams``; booleans as 0/1).
 PMSM_PARAMS = ('inertia', 'damping', 'friction_enabled', 'coulomb_friction', 'static_friction',
@@ -36,11 +36,8 @@ def pmsm_unstructured_torque(t: float, theta: float, omega: float, p: np.ndarray
 
 
 @inline_kernel
-def pmsm_dynamics(t: float, x: np.ndarray, u: float, xd: np.ndarray, p: np.ndarray,
-                  out: np.ndarray) -> None:
-    """``out = x'`` for ``x = [theta (rad), w (rad/s)]`` and motor torque ``u`` (N m);
-    ``xd`` (the delayed state) is unused."""
-    theta = x[0]
-    omega = x[1]
-    out[1] = (u - p[1] * omega + pmsm_unstructured_torque(t, theta, omega, p)) / p[0]
-    out[0] = omega
+def pmsm_derivative(t: float, theta: float, omega: float, u: float,
+                    p: np.ndarray) -> tuple[float, float]:
+    """``(theta', w')`` (rad/s, rad/s^2) at ``theta`` (rad), ``w`` (rad/s) under motor torque
+    ``u`` (N m), for the parameter block ``p`` (:data:`PMSM_PARAMS`)."""
+    return omega, (u - p[1] * omega + pmsm_unstructured_torque(t, theta, omega, p)) / p[0]
