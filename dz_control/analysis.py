@@ -30,11 +30,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from dz_control import metrics
 from dz_control.bag import BagReader, BagReport
+from dz_control.errors import BagReadError, ParameterError
+from dz_control.paramyaml import load_param_text
 
 __all__ = ['RunData', 'RunMetrics', 'aligned_columns', 'compute_metrics', 'load_run',
            'DEFAULT_DAC_LIMITS']
@@ -44,6 +45,11 @@ DEFAULT_DAC_LIMITS = (-10.0, 10.0)
 _SAT_TOL_V = 1e-6
 _PLANT_COUNTERS = ('rejected_commands', 'late_ticks', 'missed_commands', 'stale_commands',
                    'overruns')
+#: Decoded values beyond this magnitude are reported as absurd (and, like NaN, not used): no
+#: signal of these runs (rad, rad/s, N m, V, adaptive estimates) comes near it.
+ABSURD = 1e9
+_JOINT_STATE = 'sensor_msgs/msg/JointState'
+_DIAGNOSTICS = 'diagnostic_msgs/msg/DiagnosticArray'
 
 
 def _empty() -> NDArray[np.float64]:
@@ -101,13 +107,16 @@ class RunData:
     def plant_parameters(self) -> dict[str, Any]:
         """The plant's ros__parameters from the first embedded parameter file that has them."""
         for key, text in sorted(self.custom_data.items()):
-            if not key.startswith('dz_servo.params.'):
+            if not key.startswith('dz_servo.params.') or not isinstance(text, str):
                 continue
             try:
-                doc = yaml.safe_load(text) or {}
-            except yaml.YAMLError:
+                doc = load_param_text(text, f'embedded {key}')
+            except ParameterError as err:
+                if f'{err}: ignored' not in self.report.decode_problems:
+                    self.report.decode_problems.append(f'{err}: ignored')
                 continue
-            params = (doc.get('plant') or {}).get('ros__parameters')
+            plant = doc.get('plant') if isinstance(doc, dict) else None
+            params = plant.get('ros__parameters') if isinstance(plant, dict) else None
             if isinstance(params, dict):
                 return params
         return {}
@@ -121,17 +130,34 @@ def _vectors(rows: list[Any], width: int) -> NDArray[np.float64]:
     return out
 
 
+def _clean(values: Any, bad: list[int]) -> list[float]:
+    """A message's float array as a list; NaN, inf and |x| > :data:`ABSURD` become NaN and are
+    counted in ``bad`` (a flipped bit in an unchecked bag, or a broken publisher)."""
+    out = [float(v) for v in values]
+    for i, v in enumerate(out):
+        if not (math.isfinite(v) and abs(v) <= ABSURD):
+            out[i] = math.nan
+            bad[0] += 1
+    return out
+
+
 def load_run(path: str | Path, *, state_topic: str = '/joint_states',
              command_topic: str = '/drive/command',
              analysis_topic: str = '/controller/analysis',
              diagnostics_topic: str = '/diagnostics') -> RunData:
-    """Read a bag (intact or recovered) into :class:`RunData`.
+    """Read a bag (intact, recovered or damaged) into :class:`RunData`.
+
+    What cannot be used is reported in ``run.report.decode_problems`` (so the run is partial,
+    exit code 3) and skipped, never raised: a topic of another type than expected, a message
+    that does not decode, non-finite or absurd values (|x| > :data:`ABSURD`, set to NaN).
 
     Raises:
-        BagError: The bag cannot be opened.
+        BagReadError: The bag cannot be opened, or holds no message at all, or no usable
+            ``joint_states`` (the message names the topics it has).
     """
     reader = BagReader(path)
-    topics = [state_topic, command_topic, analysis_topic, diagnostics_topic]
+    expected = {state_topic: _JOINT_STATE, command_topic: _JOINT_STATE,
+                analysis_topic: _JOINT_STATE, diagnostics_topic: _DIAGNOSTICS}
     st: list[int] = []
     sl: list[int] = []
     pos: list[Any] = []
@@ -143,31 +169,59 @@ def load_run(path: str | Path, *, state_topic: str = '/joint_states',
     ast: list[int] = []
     avals: list[Any] = []
     run = RunData(Path(path), reader.report)
-    for m in reader.messages(topics):
-        msg = m.decode()
-        if m.topic == diagnostics_topic:
-            for status in msg.status:
-                run.diagnostics.append((m.log_time, status.name,
-                                        {kv.key: kv.value for kv in status.values}))
+    problems = reader.report.decode_problems
+    undecodable: dict[str, int] = {}
+    wrong_type: dict[str, str] = {}
+    bad = {topic: [0] for topic in expected}
+    for m in reader.messages(list(expected)):
+        if m.msgtype != expected[m.topic]:
+            wrong_type[m.topic] = m.msgtype
             continue
-        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        if m.topic == state_topic:
-            if not run.joint_names:
-                run.joint_names = list(msg.name)
-            st.append(stamp)
-            sl.append(m.log_time)
-            pos.append(msg.position)
-            vel.append(msg.velocity)
-            eff.append(msg.effort)
-        elif m.topic == command_topic:
-            cs.append(stamp)
-            cl.append(m.log_time)
-            cv.append(float(msg.effort[0]) if len(msg.effort) else math.nan)
-        elif m.topic == analysis_topic:
-            if not run.signal_names:
-                run.signal_names = list(msg.name)
-            ast.append(stamp)
-            avals.append(msg.position)
+        try:
+            msg = m.decode()
+            if m.topic == diagnostics_topic:
+                for status in msg.status:
+                    run.diagnostics.append((m.log_time, str(status.name),
+                                            {str(kv.key): str(kv.value) for kv in status.values}))
+                continue
+            stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+            if m.topic == state_topic:
+                row = (_clean(msg.position, bad[m.topic]), _clean(msg.velocity, bad[m.topic]),
+                       _clean(msg.effort, bad[m.topic]))
+                if not run.joint_names:
+                    run.joint_names = [str(n) for n in msg.name]
+                st.append(stamp)
+                sl.append(m.log_time)
+                pos.append(row[0])
+                vel.append(row[1])
+                eff.append(row[2])
+            elif m.topic == command_topic:
+                volts = _clean(msg.effort[:1], bad[m.topic])
+                cs.append(stamp)
+                cl.append(m.log_time)
+                cv.append(volts[0] if volts else math.nan)
+            elif m.topic == analysis_topic:
+                values = _clean(msg.position, bad[m.topic])
+                if not run.signal_names:
+                    run.signal_names = [str(n) for n in msg.name]
+                ast.append(stamp)
+                avals.append(values)
+        except Exception:  # noqa: BLE001 - rosbags' CDR decoder raises many types on garbage
+            undecodable[m.topic] = undecodable.get(m.topic, 0) + 1
+    for topic, msgtype in wrong_type.items():
+        problems.append(f'{topic} has type {msgtype}, expected {expected[topic]}: not used')
+    for topic, n in undecodable.items():
+        problems.append(f'{topic}: {n} message(s) could not be decoded: skipped')
+    for topic, (n,) in bad.items():
+        if n:
+            problems.append(f'{topic}: {n} non-finite or absurd value(s) (|x| > {ABSURD:g}): '
+                            'not used')
+    if not st:
+        has = ', '.join(f'{t} ({k})' for t, k in sorted(reader.report.topics.items()))
+        raise BagReadError(f'{path}: no usable {state_topic} ({_JOINT_STATE}) messages, nothing '
+                           f'to analyse; topics in the bag: {has or "none (no messages at all)"}'
+                           + (f'; {"; ".join(reader.report.problems)}'
+                              if reader.report.problems else ''))
     nj = len(run.joint_names)
     run.state_stamp, run.state_log = np.asarray(st, np.int64), np.asarray(sl, np.int64)
     run.position, run.velocity, run.effort = (_vectors(pos, nj), _vectors(vel, nj),
@@ -176,7 +230,7 @@ def load_run(path: str | Path, *, state_topic: str = '/joint_states',
     run.command = np.asarray(cv, float)
     run.analysis_stamp = np.asarray(ast, np.int64)
     run.signals = _vectors(avals, len(run.signal_names))
-    run.custom_data = dict(reader.report.custom_data)
+    run.custom_data = {str(k): v for k, v in reader.report.custom_data.items()}
     return run
 
 
@@ -243,7 +297,17 @@ def _dac_limits(run: RunData) -> tuple[float, float]:
     sensors = params.get('sensors') if isinstance(params.get('sensors'), dict) else {}
     lo = params.get('sensors.dac_min_v', sensors.get('dac_min_v', DEFAULT_DAC_LIMITS[0]))
     hi = params.get('sensors.dac_max_v', sensors.get('dac_max_v', DEFAULT_DAC_LIMITS[1]))
-    return float(lo), float(hi)
+    try:
+        lo, hi = float(lo), float(hi)
+    except (TypeError, ValueError):
+        lo, hi = math.nan, math.nan
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        note = (f'embedded plant parameters: DAC limits {lo!r}, {hi!r} are not a range; '
+                f'{DEFAULT_DAC_LIMITS} V used')
+        if note not in run.report.decode_problems:
+            run.report.decode_problems.append(note)
+        return DEFAULT_DAC_LIMITS
+    return lo, hi
 
 
 def compute_metrics(run: RunData, *,

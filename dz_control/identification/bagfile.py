@@ -1,20 +1,25 @@
 """Reading a recorded sweep (``joint_states`` + ``drive/command``) from a bag.
 
-:func:`read_sweep_bag` turns a rosbag2 (or ROS 1) bag into a
-:class:`~dz_control.identification.record.SweepRecord`, with rosbags (no rclpy).
+:func:`read_sweep_bag` turns a rosbag2 MCAP bag into a
+:class:`~dz_control.identification.record.SweepRecord` with the project's one bag reader
+(:class:`dz_control.bag.BagReader`: CRC-checked, a corrupt chunk skipped and reported); no rclpy.
 """
 from __future__ import annotations
 
+import math
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dz_control.errors import IdentificationError
+from dz_control.errors import BagReadError, IdentificationError
 from dz_control.identification.record import SweepRecord
 
 __all__ = ['read_sweep_bag']
+
+_JOINT_STATE = 'sensor_msgs/msg/JointState'
 
 
 def _stamp_s(msg: Any) -> float:
@@ -25,13 +30,16 @@ def _stamp_s(msg: Any) -> float:
 def read_sweep_bag(path: str | os.PathLike[str], joint: str = '',
                    state_topic: str = 'joint_states',
                    command_topic: str = 'drive/command') -> tuple[SweepRecord, str]:
-    """Read a recorded sweep from a rosbag2 (or ROS 1) bag with rosbags' ``AnyReader``.
+    """Read a recorded sweep from a rosbag2 MCAP bag with the one bag reader
+    (:class:`~dz_control.bag.BagReader`, the reader of dz-analyze and its replay).
 
     Topics match by name suffix, so ``/joint_states`` and ``/ns/joint_states`` both count; the
-    header stamps (sim time) are used, not the recording times.
+    header stamps (sim time) are used, not the recording times. A corrupt chunk is skipped (the
+    fit uses the rest) and a message that does not decode, or carries a non-finite value, is
+    left out; what was lost is printed on stderr as a warning.
 
     Args:
-        path: Bag directory (rosbag2) or file.
+        path: Bag directory (rosbag2, MCAP storage) or ``.mcap`` file.
         joint: Actuated joint name; ``''`` takes the command's single joint name.
         state_topic: Topic of the plant's ``sensor_msgs/JointState`` states.
         command_topic: Topic of the ``sensor_msgs/JointState`` voltage commands.
@@ -40,53 +48,62 @@ def read_sweep_bag(path: str | os.PathLike[str], joint: str = '',
         The record and the joint name used.
 
     Raises:
-        IdentificationError: if the bag cannot be read or lacks the topics or the joint.
+        BagReadError: The bag cannot be opened (exit code 2).
+        IdentificationError: The bag lacks the topics or the joint.
     """
-    # Lazy: rosbags costs ~0.1 s to import and only the offline path reads bags; the live node
-    # (dz_control.ros.identify_node) imports this package at start-up.
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
+    from dz_control.bag import BagReader  # the bag package costs ~0.1 s; offline path only
 
     def matches(topic: str, name: str) -> bool:
         return topic == name or topic.endswith('/' + name.strip('/'))
 
     try:
-        reader = AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY))
-        reader.open()
-    except Exception as err:  # noqa: BLE001 - rosbags raises several unrelated types
-        raise IdentificationError(f'could not open bag {path}: {err}') from None
-    try:
-        states = [c for c in reader.connections if matches(c.topic, state_topic)]
-        commands = [c for c in reader.connections if matches(c.topic, command_topic)]
-        for conns, topic in ((states, state_topic), (commands, command_topic)):
-            if not conns:
-                raise IdentificationError(
-                    f'bag {path} has no {topic!r} topic (has: '
-                    f'{", ".join(sorted({c.topic for c in reader.connections})) or "none"}); '
-                    'record both joint_states and drive/command during the sweep')
-        ct: list[float] = []
-        cv: list[float] = []
-        for conn, _, raw in reader.messages(connections=commands):
-            msg = reader.deserialize(raw, conn.msgtype)
-            names = list(msg.name)
-            if not joint and len(names) == 1:
-                joint = names[0]
-            if joint in names and len(msg.effort) == len(names):
-                ct.append(_stamp_s(msg))
-                cv.append(float(msg.effort[names.index(joint)]))
-        if not joint:
+        reader = BagReader(path)
+    except BagReadError as err:
+        raise BagReadError(f'could not open bag {path}: {err}') from None
+    commands: list[Any] = []
+    states: list[Any] = []
+    skipped = 0
+    for m in reader.messages():
+        is_cmd, is_state = matches(m.topic, command_topic), matches(m.topic, state_topic)
+        if not (is_cmd or is_state) or m.msgtype != _JOINT_STATE:
+            continue
+        try:
+            msg = m.decode()
+            row = (_stamp_s(msg), [str(n) for n in msg.name], [float(e) for e in msg.effort])
+        except Exception:  # noqa: BLE001 - rosbags' CDR decoder raises many types on garbage
+            skipped += 1
+            continue
+        (commands if is_cmd else states).append(row)
+    topics = reader.report.topics
+    for rows, topic in ((states, state_topic), (commands, command_topic)):
+        if not rows:
             raise IdentificationError(
-                f'bag {path}: no single-joint command found; set the joint parameter')
-        st: list[float] = []
-        tq: list[float] = []
-        for conn, _, raw in reader.messages(connections=states):
-            msg = reader.deserialize(raw, conn.msgtype)
-            names = list(msg.name)
-            if joint in names and len(msg.effort) == len(names):
-                st.append(_stamp_s(msg))
-                tq.append(float(msg.effort[names.index(joint)]))
-    finally:
-        reader.close()
+                f'bag {path} has no {topic!r} topic of type {_JOINT_STATE} (has: '
+                f'{", ".join(sorted(topics)) or "none"}); record both joint_states and '
+                'drive/command during the sweep')
+    if not joint:
+        single = {names[0] for _, names, _ in commands if len(names) == 1}
+        joint = single.pop() if len(single) == 1 else ''
+    if not joint:
+        raise IdentificationError(
+            f'bag {path}: no single-joint command found; set the joint parameter')
+
+    def series(rows: list[Any]) -> tuple[list[float], list[float]]:
+        t: list[float] = []
+        v: list[float] = []
+        for stamp, names, effort in rows:
+            if joint in names and len(effort) == len(names):
+                value = effort[names.index(joint)]
+                if math.isfinite(value) and math.isfinite(stamp):
+                    t.append(stamp)
+                    v.append(value)
+        return t, v
+
+    ct, cv = series(commands)
+    st, tq = series(states)
+    for problem in reader.report.problems + (
+            [f'{skipped} message(s) could not be decoded: skipped'] if skipped else []):
+        print(f'identify: WARNING {path}: {problem}', file=sys.stderr)
     if not ct or not st:
         raise IdentificationError(
             f'bag {path}: {len(ct)} commands and {len(st)} states for joint {joint!r}; check the '

@@ -5,21 +5,26 @@ Examples::
     dz-analyze bags/pmsm-c2 bags/pmsm-c4 --markdown --json out/m.json --csv out --plot out
     dz-analyze --replay bags/pmsm-c4 --fast
 
-A bag whose recorder was killed is read up to its last complete chunk; the table marks it
-``RECOVERED`` and the problems are printed (exit code 3), so a loss is never silent.
+A bag whose recorder was killed is read up to its last complete chunk, a corrupt chunk is
+skipped (named by file and byte offset) and the rest read; the table marks such a bag
+``RECOVERED`` and the problems are printed (exit code 3), so a loss is never silent. A bag with
+no usable ``joint_states`` (none, of another type, or no messages at all) is an error (exit 2).
+No output file is replaced unless ``--force`` is given; two bags with the same name get
+``<name>.csv`` and ``<name>-2.csv``.
 """
 from __future__ import annotations
 
 import argparse
 import csv
-import json
+import io
 import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from dz_control.analysis import RunData, RunMetrics, aligned_columns, compute_metrics, load_run
-from dz_control.errors import BagError, report_error
+from dz_control.errors import BagError, BagReadError, ParameterError, report_error
+from dz_control.fileio import check_writable, write_json_atomic, write_text_atomic
 from dz_control.plots import plot_runs
 
 __all__ = ['format_table', 'main', 'write_csv']
@@ -64,16 +69,30 @@ def format_table(results: Sequence[RunMetrics], *, markdown: bool = False) -> st
                      for r in [header, *rows])
 
 
-def write_csv(run: RunData, directory: Path) -> Path:
-    """``<dir>/<bag>.csv``: the time-aligned columns of :func:`aligned_columns`."""
-    directory.mkdir(parents=True, exist_ok=True)
+def csv_names(runs: Sequence[RunData]) -> list[str]:
+    """One CSV file name per run: ``<bag>.csv``, and ``<bag>-2.csv``, ``-3``... for bags of the
+    same name (``a/run`` and ``b/run``), so no CSV is lost."""
+    names: list[str] = []
+    for run in runs:
+        stem, n = run.name, 1
+        while f'{stem}.csv' in names:
+            n += 1
+            stem = f'{run.name}-{n}'
+        names.append(f'{stem}.csv')
+    return names
+
+
+def write_csv(run: RunData, directory: Path, name: str | None = None, *,
+              overwrite: bool = False) -> Path:
+    """``<dir>/<name>`` (default ``<bag>.csv``): the time-aligned columns of
+    :func:`aligned_columns`, written atomically (an existing file only with ``overwrite``)."""
     cols, data = aligned_columns(run)
-    path = directory / f'{run.name}.csv'
-    with path.open('w', newline='') as f:
-        writer = csv.writer(f)
-        writer.writerow(cols)
-        writer.writerows(data.tolist())
-    return path
+    buf = io.StringIO(newline='')
+    writer = csv.writer(buf)
+    writer.writerow(cols)
+    writer.writerows(data.tolist())
+    return write_text_atomic(directory / (name or f'{run.name}.csv'), buf.getvalue(),
+                             overwrite=overwrite)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,8 +111,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--fast', action='store_true', help='replay as fast as possible')
     parser.add_argument('--rate', type=float, default=1.0, help='replay speed factor')
     parser.add_argument('--topics', nargs='+', help='replay only these topics')
+    parser.add_argument('--force', action='store_true',
+                        help='replace existing --json / --csv files')
     ns, ros_args = parser.parse_known_args(argv)
     if ns.replay is not None:
+        if not (math.isfinite(ns.rate) and ns.rate > 0):
+            return report_error('dz-analyze', ParameterError(
+                f'--rate must be a finite number > 0, got {ns.rate!r}'))
+        try:
+            _check_replayable(ns.replay, ns.topics)
+        except BagError as err:
+            return report_error('dz-analyze', err)
         from dz_control.ros.replay import replay  # rclpy only for --replay
         try:
             sent = replay(ns.replay, fast=ns.fast, rate=ns.rate, topics=ns.topics,
@@ -106,9 +134,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.error('give at least one BAG (or --replay BAG)')
     runs: list[RunData] = []
     try:
+        if ns.json is not None:
+            check_writable(ns.json, overwrite=ns.force, what='--json')
+        if ns.csv is not None and ns.csv.exists() and not ns.csv.is_dir():
+            raise ParameterError(f'--csv {ns.csv} is a file; give a directory')
         for path in ns.bags:
             runs.append(load_run(path))
-    except BagError as err:
+        names = csv_names(runs)
+        if ns.csv is not None:
+            for name in names:
+                check_writable(ns.csv / name, overwrite=ns.force, what='CSV')
+    except (BagError, ParameterError) as err:
         return report_error('dz-analyze', err)
     results = [compute_metrics(run) for run in runs]
     print(format_table(results, markdown=ns.markdown))
@@ -117,15 +153,47 @@ def main(argv: list[str] | None = None) -> int:
         for problem in m.problems:
             incomplete = True
             print(f'WARNING {m.bag}: {problem}', file=sys.stderr)
-    if ns.json is not None:
-        ns.json.parent.mkdir(parents=True, exist_ok=True)
-        ns.json.write_text(json.dumps([m.as_dict() for m in results], indent=2))
-    if ns.csv is not None:
-        for run in runs:
-            write_csv(run, ns.csv)
-    if ns.plot is not None:
-        plot_runs(runs, ns.plot)
+    try:
+        if ns.json is not None:
+            write_json_atomic(ns.json, [m.as_dict() for m in results], overwrite=ns.force)
+        if ns.csv is not None:
+            for run, name in zip(runs, names):
+                write_csv(run, ns.csv, name, overwrite=ns.force)
+        if ns.plot is not None:
+            plot_runs(runs, ns.plot)
+    except (ParameterError, OSError) as err:
+        return report_error('dz-analyze', err)
     return 3 if incomplete else 0
+
+
+def _check_replayable(path: Path, topics: Sequence[str] | None) -> None:
+    """Before any node starts: every topic to replay has a type this install can publish.
+
+    Raises:
+        BagReadError: The bag cannot be read, or a topic's type has no Python message class.
+    """
+    import importlib
+
+    from dz_control.bag import BagReader
+    reader = BagReader(path)
+    types = dict(reader.report.topics)
+    if not types:  # no metadata.yaml: the channels of the files say
+        for _ in reader.messages():
+            pass
+        types = dict(reader.report.topics)
+    if not types:
+        raise BagReadError(f'{path}: no topics to replay')
+    for topic, msgtype in types.items():
+        if topics is not None and topic not in topics:
+            continue
+        pkg, sep, name = msgtype.partition('/msg/')
+        try:
+            if not sep:
+                raise ImportError(msgtype)
+            getattr(importlib.import_module(f'{pkg}.msg'), name)
+        except (ImportError, AttributeError, ValueError):
+            raise BagReadError(f'{path}: topic {topic} has type {msgtype!r}, which this '
+                               'install cannot publish (no such message package)') from None
 
 
 if __name__ == '__main__':

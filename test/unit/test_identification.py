@@ -20,7 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dz_control.config import build_control_law
-from dz_control.errors import IdentificationError
+from dz_control.errors import BagReadError, IdentificationError
 from dz_control.identification import (PARAMETER_NAMES, SweepRecord, design_sweep, fit_deadzone,
                                        identify, identify_config, identify_from_bag,
                                        read_sweep_bag, reduce_sweep, run_sweep_offline,
@@ -390,13 +390,13 @@ def test_parameter_file_small_floats_stay_floats(tmp_path: Path):
 
 
 # --------------------------------------------------------------------------------------------
-# Bags: written with the rosbags writer, read back by read_sweep_bag
+# Bags: written with the project's writer, read back by read_sweep_bag (the one reader)
 # --------------------------------------------------------------------------------------------
 def _write_bag(path: Path, rec: SweepRecord, joint: str = 'motor', ns: str = '') -> None:
-    from rosbags.rosbag2 import Writer
-    from rosbags.typesys import Stores, get_typestore
+    """A sweep bag written with the project's own writer (read back by the one reader)."""
+    from dz_control.bag import BagWriter, typestore
 
-    ts = get_typestore(Stores.ROS2_JAZZY)
+    ts = typestore()
     JointState = ts.types['sensor_msgs/msg/JointState']
     Header = ts.types['std_msgs/msg/Header']
     Time = ts.types['builtin_interfaces/msg/Time']
@@ -408,9 +408,9 @@ def _write_bag(path: Path, rec: SweepRecord, joint: str = 'motor', ns: str = '')
                           name=[joint], position=np.zeros(1), velocity=np.zeros(1),
                           effort=np.array([effort]))
 
-    with Writer(path, version=9) as writer:
-        cs = writer.add_connection(f'{ns}/joint_states', JointState.__msgtype__, typestore=ts)
-        cc = writer.add_connection(f'{ns}/drive/command', JointState.__msgtype__, typestore=ts)
+    with BagWriter(path) as writer:
+        cs = writer.add_topic(f'{ns}/joint_states', JointState.__msgtype__)
+        cc = writer.add_topic(f'{ns}/drive/command', JointState.__msgtype__)
         for t, v, tq in zip(rec.command_t, rec.command_v, rec.torque):
             stamp = int(round(t * 1e9)) + 1000   # recording time differs from the header stamp
             writer.write(cs, stamp, ts.serialize_cdr(msg(t, tq), JointState.__msgtype__))
@@ -431,7 +431,7 @@ def test_bag_round_trip(tmp_path: Path):
 
 
 def test_bag_errors(tmp_path: Path):
-    with pytest.raises(IdentificationError, match='could not open bag'):
+    with pytest.raises(BagReadError, match='could not open bag'):
         read_sweep_bag(tmp_path / 'nope')
     s = design_sweep(-0.3, 0.3, 0.1, settle_s=0.0, hold_s=0.001, repeats=1)
     _write_bag(tmp_path / 'b', synthetic_record(PAPER, s, 0.0, None))
@@ -464,7 +464,7 @@ def test_identify_from_bag(tmp_path: Path):
     # writes nothing.
     with pytest.raises(ParameterError, match=r'sweep\.repeats'):
         identify_from_bag(tmp_path / 'none', {'sweep.repeats': 0})
-    with pytest.raises(IdentificationError, match='could not open bag'):
+    with pytest.raises(BagReadError, match='could not open bag'):
         identify_from_bag(tmp_path / 'none', {})
     failed = tmp_path / 'failed.yaml'
     with pytest.raises(IdentificationError, match='too few points'):
