@@ -168,9 +168,17 @@ def plant_step(c: np.ndarray, s: np.ndarray, buf: np.ndarray, command_v: float,
     # A constant dead-zone under a held command gives one torque over the whole sample: one
     # evaluation serves every RK4 stage and the torque sensor.
     u_held = deadzone_at(voltage, t0, dz) if enabled else 0.0
-    if model >= 0 and nx <= FAST_STATES:
-        _advance_scalars(model, c, s, buf, voltage, enabled, dz, p, t0, h, substeps, history,
+    # The PMSM (the hot model: the rig, the batch studies) gets its own inlined copy of the
+    # substeps with its id and "no history" as constants, so the dispatch folds away; the
+    # other models share one called copy. Measured: the PMSM plant step in a compiled loop
+    # 599 -> 433 ns per sample, the closed loop 830 -> 585 ns. A second inlined copy (for
+    # the others) made the warm-up compile 312 s instead of 62 s; one for each model, >10 min.
+    if model == 0 and not history:
+        _advance_scalars(0, c, s, buf, voltage, enabled, dz, p, t0, h, substeps, False,
                          varying, u_held)
+    elif model >= 0 and nx <= FAST_STATES:
+        _advance_called(model, c, s, buf, voltage, enabled, dz, p, t0, h, substeps, history,
+                        varying, u_held)
     else:
         _advance_rows(model, c, s, buf, voltage, enabled, dz, p, t0, h, substeps, history,
                       varying, u_held)
@@ -237,6 +245,16 @@ def _advance_scalars(model: int, c: np.ndarray, s: np.ndarray, buf: np.ndarray,
             s[S_COUNT] = history_push(buf[:cap], buf[cap:2 * cap], int(s[S_COUNT]), xs, dx)
     for j in range(nx):
         xs[j] = x[j]
+
+
+@kernel
+def _advance_called(model: int, c: np.ndarray, s: np.ndarray, buf: np.ndarray,
+                    voltage: float, enabled: bool, dz: np.ndarray, p: np.ndarray, t0: float,
+                    h: float, substeps: int, history: bool, varying: bool,
+                    u_held: float) -> None:
+    """:func:`_advance_scalars` compiled once and called (see :func:`plant_step` for why)."""
+    _advance_scalars(model, c, s, buf, voltage, enabled, dz, p, t0, h, substeps, history,
+                     varying, u_held)
 
 
 @kernel
