@@ -125,8 +125,9 @@ def control_step(cc: np.ndarray, cs: np.ndarray, t: float, position: np.ndarray,
 def control_sample(cc: np.ndarray, cs: np.ndarray, t: float, position: np.ndarray,
                    velocity: np.ndarray, dt: float, out: np.ndarray) -> int:
     """:func:`control_step` on blocks already checked by :func:`layout_ok`: the compiled loop
-    checks once per run, not per sample (the check is a call with five arrays; measured ~30 ns
-    of the ~300 ns control step in the loop)."""
+    checks once per run, not per sample (the check is a call with five arrays; its share was
+    not measured alone: the layout check and the plant's scalar path together took the closed
+    loop from 980 to 830 ns per sample)."""
     o = int(cc[CC_REF])
     x_d, xd_dot, xd_ddot = reference_sample(cc[o:], t)
     ctrl = int(cc[CC_CONTROLLER])
