@@ -11,9 +11,20 @@ plant:
     command_timeout_s: 0.05      # realtime watchdog: torque-off after 100 missed samples
     lockstep_timeout_s: 5.0
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
-    wait_for_commander: true   # realtime: tick only once a controller is connected
-    min_subscribers: 1        # dz-run sets 2 when it records (controller + recorder)
-    realtime_priority: 50      # realtime executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
+    # Realtime (dz_plant/rt.py): the plant streams from its start, torque off until a fresh
+    # command; dz-run makes the run's sample 0 with plant/reset (wait_for_reset).
+    wait_for_commander: false    # true: tick only once a controller is connected
+    wait_for_reset: false        # dz-run sets true: duration_s counts from plant/reset
+    min_subscribers: 1           # with wait_for_commander: joint_states subscribers to wait for
+    max_command_age: 4           # apply only answers to the last 4 states (2 ms at 2 kHz): a
+                                 # command older than that harms more than 0 V does
+    # Placement of the executable: plant and controller share one CPU under SCHED_FIFO, every
+    # DDS thread above its loop (measured design; figures in docs/RELIABILITY.md).
+    realtime_priority: 80        # tick thread (lowest of the loop)
+    dds_priority: 84             # every other thread of the plant process
+    cpu: -1                      # the last CPU, shared with the controller (-2 = no pinning)
+    spin_margin_us: 50.0         # sleep to 50 us before each deadline, then spin (us of CPU)
+    keep_awake: true             # hold /dev/cpu_dma_latency at 0: the CPU polls, never idles
     joint_prefix: ''
     # True dead-zone, paper 001 notation m = 1, b_r(t) = 0.4 + 0.1 sin t, b_l(t) = 0.4 - 0.1 sin t,
     # converted at the boundary (SPEC 1): b_p(t) = b_r(t), b_n(t) = -b_l(t) = -0.4 + 0.1 sin t.
@@ -54,9 +65,13 @@ controller:
     model: delay_example_1       # nominal model: fixes the order n = 2 the gains must have
     regulated_joint: 0           # x1
     command_timeout_s: 0.5
-    realtime_priority: 0       # executable: normal scheduling: it busy-polls (busy_poll_s), and a
-                               # FIFO busy-poller starves the recorder on 2 cores (measured)
-    busy_poll_s: 0.002        # executable: poll between 2 kHz states (one core) for latency
+    clock_mode: lockstep         # dz-run sets the plant's: realtime reads the newest state only
+    following_error_limit: 5.0   # state units: 10x the initial error 0.5 (the paper's examples converge
+                                 # from there); beyond it the loop is diverging
+    busy_poll_s: 0.002           # lockstep executable: poll between states; realtime always blocks
+    realtime_priority: 85        # realtime executable: loop thread, above the plant's threads
+    dds_priority: 90             # realtime executable: every other thread of the controller
+    cpu: -1                      # realtime executable: the plant's CPU (-2 = no pinning)
     deadzone.m_p: 1.0            # m_min (m_r = m_l = 1, constant)
     deadzone.b_p: 0.5            # b_r_max = sup(0.4 + 0.1 sin t), the paper's bar b_r = 0.5
     deadzone.m_n: 1.0            # m_min

@@ -16,9 +16,20 @@ plant:
     lockstep_timeout_s: 5.0      # lockstep: a state unanswered this long is an error, not a hang
     joint_prefix: ''
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
-    wait_for_commander: true   # realtime: tick only once a controller is connected
-    min_subscribers: 1        # dz-run sets 2 when it records (controller + recorder)
-    realtime_priority: 50      # realtime executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
+    # Realtime (dz_plant/rt.py): the plant streams from its start, torque off until a fresh
+    # command; dz-run makes the run's sample 0 with plant/reset (wait_for_reset).
+    wait_for_commander: false    # true: tick only once a controller is connected
+    wait_for_reset: false        # dz-run sets true: duration_s counts from plant/reset
+    min_subscribers: 1           # with wait_for_commander: joint_states subscribers to wait for
+    max_command_age: 4           # apply only answers to the last 4 states (2 ms at 2 kHz): a
+                                 # command older than that harms more than 0 V does
+    # Placement of the executable: plant and controller share one CPU under SCHED_FIFO, every
+    # DDS thread above its loop (measured design; figures in docs/RELIABILITY.md).
+    realtime_priority: 80        # tick thread (lowest of the loop)
+    dds_priority: 84             # every other thread of the plant process
+    cpu: -1                      # the last CPU, shared with the controller (-2 = no pinning)
+    spin_margin_us: 50.0         # sleep to 50 us before each deadline, then spin (us of CPU)
+    keep_awake: true             # hold /dev/cpu_dma_latency at 0: the CPU polls, never idles
     # True dead-zone of the amplifier (not in the paper). v stays a voltage: an amplifier gain of
     # about 5 N m/V maps the +-10 V DAC to +-50 N m, covering the printed gains' largest demand
     # (PD: K_p * 0.1 rad = 40 N m at t = 0, i.e. v = -9 V), so the rig's DAC limits are kept and
@@ -70,9 +81,13 @@ controller:
     model: furuta           # nominal model for n_hat_1 = n_1 (Lemma 2), exact parameters
     regulated_joint: 1           # the pendulum angle x12 (arm (rad), pendulum (rad))
     command_timeout_s: 0.5
-    realtime_priority: 0       # executable: normal scheduling: it busy-polls (busy_poll_s), and a
-                               # FIFO busy-poller starves the recorder on 2 cores (measured)
-    busy_poll_s: 0.002        # executable: poll between 2 kHz states (one core) for latency
+    clock_mode: lockstep         # dz-run sets the plant's: realtime reads the newest state only
+    following_error_limit: 1.0   # rad of the pendulum: 10x the initial error 0.1 rad; past 1 rad (57 deg) it
+                                 # has fallen, and the drive faults
+    busy_poll_s: 0.002           # lockstep executable: poll between states; realtime always blocks
+    realtime_priority: 85        # realtime executable: loop thread, above the plant's threads
+    dds_priority: 90             # realtime executable: every other thread of the controller
+    cpu: -1                      # realtime executable: the plant's CPU (-2 = no pinning)
     # Dead-zone estimates of the inverse: exact, as the paper assumes ("defined as in (2)").
     deadzone.m_p: 5.0            # N m/V
     deadzone.b_p: 0.1            # V

@@ -10,9 +10,20 @@ plant:
     lockstep_timeout_s: 5.0      # lockstep: a state unanswered this long is an error, not a hang
     joint_prefix: ''
     duration_s: 0.0              # run until shut down; dz-run stops the run at run.duration_s
-    wait_for_commander: true   # realtime: tick only once a controller is connected
-    min_subscribers: 1        # dz-run sets 2 when it records (controller + recorder)
-    realtime_priority: 50      # realtime executable: SCHED_FIFO (0 = normal), see dz_plant/rt.py
+    # Realtime (dz_plant/rt.py): the plant streams from its start, torque off until a fresh
+    # command; dz-run makes the run's sample 0 with plant/reset (wait_for_reset).
+    wait_for_commander: false    # true: tick only once a controller is connected
+    wait_for_reset: false        # dz-run sets true: duration_s counts from plant/reset
+    min_subscribers: 1           # with wait_for_commander: joint_states subscribers to wait for
+    max_command_age: 4           # apply only answers to the last 4 states (2 ms at 2 kHz): a
+                                 # command older than that harms more than 0 V does
+    # Placement of the executable: plant and controller share one CPU under SCHED_FIFO, every
+    # DDS thread above its loop (measured design; figures in docs/RELIABILITY.md).
+    realtime_priority: 80        # tick thread (lowest of the loop)
+    dds_priority: 84             # every other thread of the plant process
+    cpu: -1                      # the last CPU, shared with the controller (-2 = no pinning)
+    spin_margin_us: 50.0         # sleep to 50 us before each deadline, then spin (us of CPU)
+    keep_awake: true             # hold /dev/cpu_dma_latency at 0: the CPU polls, never idles
     # True dead-zone of the amplifier input: paper 002 section 4.2 identified values.
     deadzone.m_p: 36.65          # N m/V
     deadzone.b_p: 0.082          # V
@@ -63,9 +74,14 @@ controller:
     model: pmsm
     regulated_joint: 0
     command_timeout_s: 0.5
-    realtime_priority: 0       # executable: normal scheduling: it busy-polls (busy_poll_s), and a
-                               # FIFO busy-poller starves the recorder on 2 cores (measured)
-    busy_poll_s: 0.002        # executable: poll between 2 kHz states (one core) for latency
+    clock_mode: lockstep         # dz-run sets the plant's: realtime reads the newest state only
+    following_error_limit: 0.05  # rad: 400x the worst max |e| of the paper runs (7.4e-5 C4,
+                                 # 1.2e-4 C1); a realtime loop that cannot keep up faults
+                                 # within ms instead of diverging (it reached ~100 rad before)
+    busy_poll_s: 0.002           # lockstep executable: poll between states; realtime always blocks
+    realtime_priority: 85        # realtime executable: loop thread, above the plant's threads
+    dds_priority: 90             # realtime executable: every other thread of the controller
+    cpu: -1                      # realtime executable: the plant's CPU (-2 = no pinning)
     # Inverse estimates = the identified values (paper 002 section 4.2), equal to the plant truth.
     deadzone.m_p: 36.65          # N m/V
     deadzone.b_p: 0.082          # V

@@ -58,11 +58,27 @@ def _specs(controller: str, cls: type[Controller]) -> dict[str, ParamSpec]:
         'regulated_joint': ParamSpec(0, 'index of the joint that tracks the reference', 0, 16),
         'command_timeout_s': ParamSpec(
             0.5, 'stop commanding when no joint state arrived for this long (s)', 0.0, 3600.0),
+        'clock_mode': ParamSpec(
+            'realtime', "the plant's clock mode (the plant's default too): lockstep (every state answered, reliable "
+            'queue) or realtime (the newest state only, best effort; skipped states counted)'),
+        'following_error_limit': ParamSpec(
+            0.0, 'fault when |error| of the regulated joint exceeds this (its units: rad, or m '
+            'for a cart); the controller then commands 0 V and publishes drive/fault, and the '
+            'plant goes torque off and ends the run (0 = no limit)', 0.0, 1e6),
         'realtime_priority': ParamSpec(
-            0, 'executable: SCHED_FIFO priority of the process (0 = normal scheduling)', 0, 99),
+            85, 'realtime executable: SCHED_FIFO priority of the loop thread, above the '
+            "plant's DDS threads (84) and tick (80) on the shared CPU (0 = normal scheduling "
+            'for every thread), see dz_plant/rt.py', 0, 99),
+        'dds_priority': ParamSpec(
+            90, 'realtime executable: SCHED_FIFO priority of the DDS and other threads, above '
+            'the loop thread', 0, 99),
+        'cpu': ParamSpec(
+            -1, "realtime executable: the CPU every thread is pinned to, the plant's (-1 = the "
+            'last CPU, -2 = no pinning)', -2, 4095),
         'busy_poll_s': ParamSpec(
-            0.002, 'executable: busy-poll joint_states this long after each state before '
-            'blocking (s); 0 = always block (least CPU, about 250 us more latency)', 0.0, 10.0),
+            0.002, 'lockstep executable: busy-poll joint_states this long after each state '
+            'before blocking (s); 0 = always block. In realtime the loop always blocks: a '
+            'FIFO poller would starve the plant on the shared CPU', 0.0, 10.0),
         'deadzone.m_p': ParamSpec(est.m_p, 'estimated right slope m_p (N m/V)'),
         'deadzone.b_p': ParamSpec(est.b_p, 'estimated right breakpoint b_p (V)'),
         'deadzone.m_n': ParamSpec(est.m_n, 'estimated left slope m_n (N m/V)'),
@@ -139,6 +155,9 @@ def _resolve(name: str, cls: type[Controller], specs: dict[str, ParamSpec],
     if resolved['inverse'] not in INVERSE_KINDS:
         raise ParameterError(
             f'inverse must be one of {", ".join(INVERSE_KINDS)}; got {resolved["inverse"]!r}')
+    if resolved['clock_mode'] not in ('lockstep', 'realtime'):
+        raise ParameterError(
+            f"clock_mode must be lockstep or realtime; got {resolved['clock_mode']!r}")
     model = make_model(resolved['model'])
     if resolved['regulated_joint'] >= len(model.joint_names):
         raise ParameterError(

@@ -66,11 +66,36 @@ def _top_level_specs() -> dict[str, ParamSpec]:
         'duration_s': ParamSpec(0.0, 'stop after this much sim time (s); 0 = run until shut down',
                                 0.0, 1e9),
         'wait_for_commander': ParamSpec(
-            True, 'realtime: start ticking only once a drive/command publisher and a '
-            'joint_states subscriber are connected (lockstep always waits)'),
+            False, 'realtime: tick only once a drive/command publisher and min_subscribers '
+            'joint_states subscribers are connected; false (the default, as a drive does) '
+            'streams joint_states from the start, torque off until a fresh command (lockstep '
+            'always waits)'),
+        'wait_for_reset': ParamSpec(
+            False, 'realtime: count duration_s from the first ~/reset (dz-run resets the plant '
+            'once the loop and the recorder are connected, so the run starts at sample 0)'),
+        'max_command_age': ParamSpec(
+            4, 'realtime: a command is applied only if it answers one of the last '
+            'max_command_age samples (1 = only the answer to the previous state); any other '
+            'command is counted stale and does not feed the watchdog (samples)', 1, 1000),
         'realtime_priority': ParamSpec(
-            0, 'realtime executable: SCHED_FIFO priority of the process (0 = normal '
-            'scheduling; needs root or CAP_SYS_NICE)', 0, 99),
+            80, 'realtime executable: SCHED_FIFO priority of the tick thread, below the DDS '
+            'threads (dds_priority) and the controller (0 = normal scheduling for every '
+            'thread; needs root or CAP_SYS_NICE), see dz_plant/rt.py', 0, 99),
+        'dds_priority': ParamSpec(
+            84, 'realtime executable: SCHED_FIFO priority of every other thread of the process '
+            '(DDS receive threads, executor), above the tick thread', 0, 99),
+        'cpu': ParamSpec(
+            -1, 'realtime executable: the CPU every thread is pinned to, the same as the '
+            "controller's (-1 = the last CPU, -2 = no pinning)", -2, 4095),
+        'spin_margin_us': ParamSpec(
+            50.0, 'realtime: sleep until this long before each deadline, then spin to it (us). '
+            'Under SCHED_FIFO (no timer slack) with the CPU kept awake a bare sleep overshot by '
+            'p50/p99 26/64 us, measured; every us of margin costs that much CPU per tick, and '
+            'plant + controller must stay well below the 95% at which the kernel throttles FIFO',
+            0.0, 10000.0),
+        'keep_awake': ParamSpec(
+            True, 'realtime executable: hold /dev/cpu_dma_latency at 0 us while running, so '
+            'the CPU polls instead of idling between ticks (see dz_plant/rt.py)'),
         'min_subscribers': ParamSpec(
             1, 'start only once joint_states has this many subscribers (e.g. controller + '
             'recorder = 2, so a bag holds state 0)', 1, 64),

@@ -21,7 +21,7 @@ import numpy as np
 
 from dz_plant.errors import CommandError
 
-__all__ = ['CommandGate', 'Histogram', 'TimingStats', 'Watchdog']
+__all__ = ['CommandGate', 'Histogram', 'TimingStats', 'Watchdog', 'Window']
 
 
 class CommandGate:
@@ -81,17 +81,26 @@ class CommandGate:
             return False
         return True
 
-    def realtime_accepts(self, step: int, current_step: int) -> bool:
-        """Realtime: newest wins among answers to published states (``step <= current_step``).
+    def realtime_accepts(self, step: int, current_step: int, max_age: int = 1) -> bool:
+        """Realtime: the newest fresh answer wins.
 
-        An answer to a state not published yet answers nothing, and holding it would make every
-        later valid answer look old, so it is dropped like an older or repeated one.
+        A command answering state ``step`` is fresh at ``current_step`` when it answers one of
+        the last ``max_age`` published states (``current_step - max_age < step <=
+        current_step``) and is newer than the newest accepted one. An answer to a state not
+        published yet answers nothing, and holding it would make every later valid answer look
+        old, so it is dropped like an older, repeated or too old one (counted stale).
         """
-        if step <= self.newest_step or step > current_step:
+        if (step <= self.newest_step or step > current_step
+                or current_step - step >= max_age):
             self.stale += 1
             return False
         self.newest_step = step
         return True
+
+    def fresh(self, current_step: int, max_age: int) -> bool:
+        """Whether the newest accepted command still answers one of the last ``max_age``
+        states at ``current_step`` (else it must not be applied any more)."""
+        return self.newest_step >= 0 and current_step - self.newest_step < max_age
 
     def reset(self) -> None:
         """Forget the newest step (the plant was reset to sample 0); counters are kept."""
@@ -99,22 +108,24 @@ class CommandGate:
 
 
 class Watchdog:
-    """Torque off after ``timeout_s`` without a valid command (realtime).
+    """Torque off after ``timeout_s`` without a fresh valid command (realtime).
 
     Args:
         timeout_s: Allowed silence (s).
 
     Attributes:
         torque_off: The current verdict (True before the first valid command).
+        events: Times torque went off after having been on (the first start does not count).
     """
 
     def __init__(self, timeout_s: float) -> None:
         self.timeout_s = float(timeout_s)
         self.last_valid_ns: int | None = None
-        self.torque_off = False
+        self.torque_off = True
+        self.events = 0
 
     def feed(self, now_ns: int) -> None:
-        """A valid command was accepted at ``now_ns``."""
+        """A fresh valid command was accepted at ``now_ns``."""
         self.last_valid_ns = now_ns
 
     def check(self, now_ns: int) -> bool:
@@ -122,8 +133,45 @@ class Watchdog:
         silent = (self.last_valid_ns is None
                   or now_ns - self.last_valid_ns > self.timeout_s * 1e9)
         changed = silent != self.torque_off
+        if changed and silent:
+            self.events += 1
         self.torque_off = silent
         return changed
+
+    def reset(self) -> None:
+        """Start over (plant reset): torque off until the next fresh command, no events."""
+        self.last_valid_ns = None
+        self.torque_off = True
+        self.events = 0
+
+
+class Window:
+    """The last diagnostics period's health: on-time ratio and command latency p99.
+
+    Diagnostics go to WARN when, over the last second, the on-time ratio drops below
+    :attr:`MIN_ON_TIME` or latency p99 exceeds one period (the issue's rule).
+    """
+
+    MIN_ON_TIME = 0.95
+
+    def __init__(self) -> None:
+        self.ticks = 0
+        self.missed = 0
+        self.latencies_ns: list[int] = []
+
+    def tick(self, missed: bool) -> None:
+        """Count a tick, and whether it had no fresh answer to the previous state."""
+        self.ticks += 1
+        self.missed += bool(missed)
+
+    def roll(self) -> tuple[float | None, float | None]:
+        """``(on_time_ratio, latency_p99_us)`` of the window (``None`` when empty), then clear."""
+        on_time = 1.0 - self.missed / self.ticks if self.ticks else None
+        p99 = (float(np.percentile(np.asarray(self.latencies_ns), 99)) / 1e3
+               if self.latencies_ns else None)
+        self.ticks = self.missed = 0
+        self.latencies_ns = []
+        return on_time, p99
 
 
 class Histogram:
@@ -144,8 +192,7 @@ class Histogram:
         """Count one duration (ns); negative durations count as 0."""
         self.counts[min(max(ns, 0) // 1000, self.BINS - 1)] += 1
         self.n += 1
-        if ns > self.max_ns:
-            self.max_ns = ns
+        self.max_ns = max(self.max_ns, ns)
 
     def summary_us(self) -> tuple[float, float, float]:
         """``(p50, p99, max)`` in microseconds (bin centres, 1 us resolution); NaN when empty."""

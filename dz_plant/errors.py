@@ -13,6 +13,11 @@ Exit codes (also in the README):
 2     invalid parameter, argument or input file (:class:`ParameterError`)
 3     partial result: the job finished but part of its input was missing (e.g. a
       recovered bag); what is missing is printed
+4     drive fault: the following-error limit tripped and the drive went torque off
+      (:class:`DriveFault`); the summary and the bag up to the fault are written
+5     realtime not held: the run finished, but its on-time ratio fell below
+      ``run.min_on_time_ratio`` or torque went off (:class:`RealtimeNotHeld`); summary and
+      bag are written, with the figures that failed first
 130   interrupted (SIGINT / Ctrl-C)
 143   terminated (SIGTERM)
 ====  =============================================================================
@@ -22,7 +27,7 @@ from __future__ import annotations
 import sys
 from typing import IO
 
-__all__ = ['EXIT_FAILED', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_PARAMETER', 'EXIT_PARTIAL',
+__all__ = ['EXIT_FAULT', 'EXIT_NOT_HELD', 'DriveFault', 'RealtimeNotHeld', 'EXIT_FAILED', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_PARAMETER', 'EXIT_PARTIAL',
            'EXIT_TERMINATED', 'CommandError', 'DzPlantError', 'DzServoError', 'ParameterError',
            'SimulationError',
            'exit_code', 'report_error']
@@ -31,6 +36,8 @@ EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_PARAMETER = 2
 EXIT_PARTIAL = 3
+EXIT_FAULT = 4
+EXIT_NOT_HELD = 5
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
 
@@ -59,6 +66,22 @@ class SimulationError(DzPlantError):
     no longer held ``x(t - tau)``): a defect of the simulation, not of the user's input."""
 
     label = 'simulation failed'
+
+
+class DriveFault(DzPlantError):
+    """The loop faulted instead of diverging: the following error exceeded its limit, the
+    controller commanded zero and asked for torque off (``drive/fault``)."""
+
+    exit_code = EXIT_FAULT
+    label = 'drive fault'
+
+
+class RealtimeNotHeld(DzServoError):
+    """A realtime run finished but did not hold its deadlines (see the summary's
+    ``realtime`` object)."""
+
+    exit_code = EXIT_NOT_HELD
+    label = 'realtime not held'
 
 
 class CommandError(DzPlantError, ValueError):

@@ -1,43 +1,173 @@
-"""Real-time scheduling for the 2 kHz executables (Linux ``SCHED_FIFO``).
+"""Real-time placement for the 2 kHz executables: CPU affinity, ``SCHED_FIFO`` per thread, and
+keeping the CPU out of deep idle.
 
-On a loaded host the default scheduler wakes a sleeping tick thread milliseconds late (measured
-here with two other CPU-bound processes: tick lateness p99 18 ms, command latency p50 4 ms).
-A servo loop is normally run with a real-time priority; :func:`set_realtime_priority` gives
-every thread of this process (the tick thread, the executor and the DDS threads, which already
-exist after ``rclpy.init``) ``SCHED_FIFO`` at the given priority; threads created later inherit
-it. Our loops sleep or block between samples, so a FIFO thread never holds a core for long.
+The measured design (issue "Realtime that closes the loop"; figures in docs/RELIABILITY.md):
+plant and controller run **on the same CPU**, every thread of both under ``SCHED_FIFO``, and the
+DDS threads of each process above its loop thread:
 
-Needs root or ``CAP_SYS_NICE`` (or an rtprio limit); without it the call reports why and the
-node runs at normal priority.
+========================  ========  ==========================================================
+thread                    priority  why
+========================  ========  ==========================================================
+controller DDS threads    90        a state is handed to the controller the moment it lands
+controller loop           85        it computes and publishes the command before the plant
+                                    runs on
+plant DDS threads         84        the command reaches the plant's queue before the plant
+                                    resumes
+plant tick                80        lowest: it is the one that waits
+========================  ========  ==========================================================
+
+The whole round trip then runs inside the plant's ``publish()`` call, with no hand-off between
+CPUs (across CPUs a blocking wake-up cost about 60 us at p50 and 250 us at p99 per message,
+measured). FIFO on the loop threads alone starved Fast DDS's own receive threads
+(``dds.shm.*``) and scored an on-time ratio of 0.105, so :func:`apply_placement` walks
+``/proc/self/task`` and sets every thread. The rest of the host (the recorder, dz-run) keeps the
+other CPU(s).
+
+The latency tail came from the virtual CPU going idle between ticks (sleep overshoot p50/p99
+50/168 us idle against 23/70 us kept awake). :class:`KeepAwake` holds ``/dev/cpu_dma_latency``
+at 0 us as cyclictest does: the haltpoll and menu cpuidle governors then choose the polling
+state, so a wake-up costs no VM exit. It is released when the process ends.
+
+Everything here needs root or ``CAP_SYS_NICE``; when the host refuses, each call says why and
+the process runs on unchanged (the nodes log it and put it in their diagnostics).
 """
 from __future__ import annotations
 
 import os
+import struct
+from collections.abc import Iterable
+from typing import BinaryIO
 
-__all__ = ['set_realtime_priority']
+__all__ = ['KeepAwake', 'apply_placement', 'last_cpu', 'pin_threads', 'set_realtime_priority',
+           'thread_ids']
+
+
+def thread_ids() -> list[int]:
+    """The kernel thread ids of this process (``/proc/self/task``); ``[0]`` when unreadable."""
+    try:
+        return sorted(int(t) for t in os.listdir('/proc/self/task'))
+    except OSError:
+        return [0]
+
+
+def last_cpu() -> int:
+    """The highest CPU this process may run on (the default real-time CPU)."""
+    try:
+        return max(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return 0
+
+
+def _set_fifo(tids: Iterable[int], priority: int) -> str | None:
+    if not hasattr(os, 'sched_setscheduler'):
+        return 'this platform has no sched_setscheduler'
+    param = os.sched_param(max(1, min(int(priority), os.sched_get_priority_max(os.SCHED_FIFO))))
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+        except ProcessLookupError:
+            continue  # the thread ended meanwhile
+        except PermissionError:
+            return 'SCHED_FIFO not permitted (needs root, CAP_SYS_NICE or an rtprio limit)'
+        except OSError as err:  # e.g. EINVAL: an RT group without runtime (cgroup v1)
+            return f'SCHED_FIFO refused: {err}'
+    return None
 
 
 def set_realtime_priority(priority: int) -> str | None:
     """Put all threads of this process under ``SCHED_FIFO`` at ``priority`` (1..99).
 
     Returns:
-        ``None`` on success, else the reason it was not applied (the process is unchanged).
+        ``None`` on success, else the reason it was not applied.
     """
     if priority <= 0:
         return 'realtime_priority is 0: normal scheduling'
-    if not hasattr(os, 'sched_setscheduler'):
-        return 'this platform has no sched_setscheduler'
-    param = os.sched_param(min(int(priority), os.sched_get_priority_max(os.SCHED_FIFO)))
-    try:
-        tids = [int(t) for t in os.listdir('/proc/self/task')]
-    except OSError:
-        tids = [0]
-    try:
-        for tid in tids:
-            try:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, param)
-            except ProcessLookupError:
-                continue  # the thread ended meanwhile
-    except PermissionError:
-        return 'SCHED_FIFO not permitted (needs root, CAP_SYS_NICE or an rtprio limit)'
+    return _set_fifo(thread_ids(), priority)
+
+
+def pin_threads(cpus: set[int], tids: Iterable[int] | None = None) -> str | None:
+    """Restrict threads (default: every thread of this process) to ``cpus``.
+
+    ``sched_setaffinity(0)`` moves only the calling thread, so each thread is set by its id.
+
+    Returns:
+        ``None`` on success, else why not.
+    """
+    if not hasattr(os, 'sched_setaffinity'):
+        return 'this platform has no sched_setaffinity'
+    for tid in (thread_ids() if tids is None else tids):
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except ProcessLookupError:
+            continue
+        except (PermissionError, OSError) as err:
+            return f'CPU affinity {sorted(cpus)} refused: {err}'
     return None
+
+
+def apply_placement(loop_tids: Iterable[int], loop_priority: int, dds_priority: int,
+                    cpu: int) -> list[str]:
+    """Place this process for the real-time loop (see the module docstring).
+
+    Args:
+        loop_tids: Kernel ids of the loop thread(s) (``threading.get_native_id()``); they get
+            ``loop_priority``. Every other thread (DDS, executor) gets ``dds_priority``.
+        loop_priority: ``SCHED_FIFO`` priority of the loop threads (0 = leave all threads at
+            normal scheduling).
+        dds_priority: ``SCHED_FIFO`` priority of the other threads (0 = normal scheduling).
+        cpu: The CPU for every thread; ``-1`` = the last CPU, ``-2`` = no pinning.
+
+    Returns:
+        What was refused, one sentence each (empty when everything applied).
+    """
+    loop = set(loop_tids)
+    notes = []
+    if cpu != -2:
+        target = last_cpu() if cpu == -1 else int(cpu)
+        why = pin_threads({target})
+        if why:
+            notes.append(why)
+    others = [t for t in thread_ids() if t not in loop]
+    for tids, prio in ((others, dds_priority), (sorted(loop), loop_priority)):
+        if prio > 0 and loop_priority > 0:
+            why = _set_fifo(tids, prio)
+            if why and why not in notes:
+                notes.append(why)
+    return notes
+
+
+class KeepAwake:
+    """Hold ``/dev/cpu_dma_latency`` at 0 us for this object's life (the PM QoS interface).
+
+    While the file stays open with 0 written to it, cpuidle governors pick the polling idle
+    state on every CPU: a sleeping tick thread wakes without the idle exit (see the module
+    docstring for the figures). The request ends when :meth:`close` is called or the process
+    exits, so nothing about the host is changed for good.
+
+    Attributes:
+        refused: Why it is not held (``None`` when held).
+    """
+
+    PATH = '/dev/cpu_dma_latency'
+
+    def __init__(self) -> None:
+        self._file: BinaryIO | None = None
+        self.refused: str | None = None
+        try:
+            f = open(self.PATH, 'wb', buffering=0)  # noqa: SIM115 - held for the object's life
+            f.write(struct.pack('i', 0))
+        except OSError as err:
+            self.refused = f'cannot hold {self.PATH} at 0: {err.strerror or err}'
+            return
+        self._file = f
+
+    @property
+    def held(self) -> bool:
+        """Whether the 0 us request is in force."""
+        return self._file is not None
+
+    def close(self) -> None:
+        """Release the request."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None

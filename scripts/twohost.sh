@@ -98,14 +98,18 @@ run() {
     }
     trap cleanup EXIT
     up "$NAME"
-    "$PY" - "$WORK/params.yaml" "$duration" <<'EOF'
+    "$PY" - "$WORK/params.yaml" "$duration" "$delay" <<'EOF'
 import sys
 from dz_control.ros.compose import write_params_file
 from dz_control.scenario import load_scenario
 s = load_scenario('pmsm')
+# The realtime design (dz_plant/rt.py): both nodes on one CPU under SCHED_FIFO, the plant
+# waiting for its controller (and the probe). A command delayed by DELAY_MS on the link is
+# still fresh: max_command_age covers the delay (2 samples per ms at 2 kHz) plus 4.
+delay_ms = float(sys.argv[3])
 s['plant'].update(clock_mode='realtime', duration_s=float(sys.argv[2]), min_subscribers=2,
-                  realtime_priority=0)
-s['controller'].update(realtime_priority=0, busy_poll_s=0.0)
+                  wait_for_commander=True, max_command_age=4 + int(round(2 * delay_ms)))
+s['controller'].update(clock_mode='realtime', busy_poll_s=0.0)
 write_params_file(__import__('pathlib').Path(sys.argv[1]), s)
 EOF
     local remap=()

@@ -58,7 +58,7 @@ def main() -> int:
     def on_diag(msg: DiagnosticArray) -> None:
         for st in msg.status:
             values = {kv.key: kv.value for kv in st.values}
-            if st.name.endswith('servo drive') and values.get('final') == 'True':
+            if st.name.endswith('servo drive') and values.get('final') == 'true':
                 final.update(values)
             if st.name.endswith(': controller'):
                 controller_seen['diag'] = True

@@ -13,20 +13,16 @@ come up, or a loop that stops advancing for ``stall_timeout_s`` seconds, raises
 """
 from __future__ import annotations
 
-import math
+import os
 import shutil
-import signal
-import subprocess
-import sys
 import tempfile
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import rclpy
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -36,15 +32,33 @@ from sensor_msgs.msg import JointState
 from dz_control.config import build_control_law
 from dz_control.errors import RunError
 from dz_control.metrics import summarize
+from dz_control.realtime import MIN_ON_TIME_RATIO, realtime_summary
 from dz_control.ros.controller_node import ControllerNode
 from dz_control.ros.identify_node import IdentifyNode
+from dz_control.ros.processes import (
+    ProcessLoop,
+    cpu_now,
+    int_or,
+    reset_when_streaming,
+    rss_now,
+    run_wall_s,
+    stop_processes,
+    write_params_file,
+)
 from dz_control.ros.record_node import Recorder
 from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_plant.config import build_plant
-from dz_plant.errors import ParameterError
-from dz_plant.ros.plant_node import PlantNode
+from dz_plant.errors import (
+    EXIT_FAULT,
+    DriveFault,
+    DzServoError,
+    ParameterError,
+    RealtimeNotHeld,
+)
 from dz_plant.ros.cdr import JointStateLayout
+from dz_plant.ros.plant_node import PlantNode
 from dz_plant.ros.qos import STATE_QOS, stamp_to_ns
+from dz_plant.rt import last_cpu, pin_threads
 
 __all__ = ['SUMMARY_KEYS', 'RunResult', 'identify_deadzone', 'parse_diagnostics',
            'run_scenario', 'stop_processes', 'write_params_file']
@@ -63,6 +77,9 @@ class RunResult:
         wall_s: Wall-clock duration of the loop (s).
         out_dir: Where the outputs (summary, bag) went, if anywhere.
         samples: The collected per-sample analysis signals.
+        failure: Why the run failed although it produced a summary and a bag: a
+            :class:`~dz_plant.errors.DriveFault` (exit 4) or
+            :class:`~dz_plant.errors.RealtimeNotHeld` (exit 5); ``None`` when it held.
     """
 
     scenario: str
@@ -71,59 +88,14 @@ class RunResult:
     wall_s: float
     out_dir: Path | None = None
     samples: dict[str, list[float]] = field(default_factory=dict)
+    failure: DzServoError | None = None
 
 
-def write_params_file(path: Path, sections: dict[str, dict[str, Any]]) -> None:
-    """Write the ``plant`` and ``controller`` sections as a ROS 2 parameter file."""
-    data = {node: {'ros__parameters': dict(values)} for node, values in sections.items()
-            if node in ('plant', 'controller')}
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-
-
-def stop_processes(procs: Iterable[subprocess.Popen[Any]], timeout_s: float) -> None:
-    """SIGINT every process still running, wait ``timeout_s`` for each, kill the ones hung."""
-    procs = list(procs)
-    for proc in procs:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-    for proc in procs:
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
-class _ProcessLoop:
-    """Plant and controller as two processes (``python -m`` of their executables)."""
-
-    def __init__(self, sections: dict[str, dict[str, Any]], workdir: Path) -> None:
-        params = workdir / 'run_params.yaml'
-        write_params_file(params, sections)
-        self._logs = {name: open(workdir / f'{name}.log', 'w+') for name in ('plant', 'controller')}
-        self.procs = {
-            name: subprocess.Popen(
-                [sys.executable, '-m', module, '--ros-args', '--params-file', str(params)],
-                stdout=self._logs[name], stderr=subprocess.STDOUT)
-            for name, module in (('controller', 'dz_control.ros.controller_node'),
-                                 ('plant', 'dz_plant.ros.plant_node'))}
-
-    def log_tail(self, name: str, lines: int = 5) -> str:
-        f = self._logs[name]
-        f.flush()
-        f.seek(0)
-        return ' | '.join(f.read().strip().splitlines()[-lines:])
-
-    def close(self) -> None:
-        stop_processes(self.procs.values(), timeout_s=5.0)
-        for f in self._logs.values():
-            f.close()
-
-
-def parse_diagnostics(msg: Any) -> dict[str, str]:
-    """The key-value pairs of the plant's ``servo drive`` status in a DiagnosticArray."""
+def parse_diagnostics(msg: Any, kind: str = 'servo drive') -> dict[str, str]:
+    """The key-value pairs of the plant's ``servo drive`` status (or of another ``kind``,
+    e.g. ``controller``) in a DiagnosticArray."""
     for status in msg.status:
-        if status.name.endswith('servo drive'):
+        if status.name.endswith(kind):
             return {kv.key: kv.value for kv in status.values}
     return {}
 
@@ -154,12 +126,21 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
     """
     # Validate both sections offline first, so bad parameters fail before any DDS traffic.
     plant_cfg, _ = build_plant(sections['plant'])
-    build_control_law(sections.get('controller', {}))
+    realtime = plant_cfg.clock_mode == 'realtime'
+    controller_params = dict(sections.get('controller', {}), clock_mode=plant_cfg.clock_mode)
+    build_control_law(controller_params)
     if processes is None:
-        processes = plant_cfg.clock_mode == 'realtime'
-
-
-
+        processes = realtime
+    plant_params = dict(sections['plant'])
+    rt_cpu = None
+    if realtime:
+        # The measured design (dz_plant/rt.py): plant and controller on one CPU, dz-run and
+        # its recorder on the others; the plant streams from its start and dz-run makes
+        # sample 0 with plant/reset once everything is connected.
+        rt_cpu = int(plant_cfg.values['cpu'])
+        rt_cpu = last_cpu() if rt_cpu == -1 else rt_cpu
+        plant_params.update(wait_for_reset=True, wait_for_commander=False, cpu=rt_cpu)
+        controller_params['cpu'] = rt_cpu
     duration = sections['run']['duration_s']
     context = Context()
     rclpy.init(context=context, args=[])
@@ -167,7 +148,10 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
     samples: dict[str, list[float]] = {}
     stamps: list[int] = []
     diagnostics: dict[str, str] = {}
-    loop: _ProcessLoop | None = None
+    controller_diag: dict[str, str] = {}
+    # Realtime: analysis before the plant's reset is not part of the run (its stamps go back).
+    epoch = {'waiting': realtime, 'last': -1, 'seen': 0}
+    loop: ProcessLoop | None = None
     recording: dict[str, Any] | None = None
     workdir = Path(tempfile.mkdtemp(prefix='dz-run-'))
     try:
@@ -179,6 +163,13 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
         def on_analysis(data: bytes) -> None:
             # Raw CDR read through the stream's layout (dz_plant.ros.cdr): deserializing the
             # dozen-name message cost about 30 us per sample.
+            if epoch['waiting']:
+                epoch['seen'] += 1
+                stamp = JointStateLayout.stamp_ns(data)
+                if epoch['last'] < 0 or stamp >= epoch['last'] or not epoch.get('reset'):
+                    epoch['last'] = stamp
+                    return
+                epoch['waiting'] = False
             if layout and layout[0].matches(data):
                 stamps.append(layout[0].stamp_ns(data))
                 values = layout[0].values(data)[0]
@@ -193,6 +184,7 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
 
         def on_diagnostics(msg: DiagnosticArray) -> None:
             diagnostics.update(parse_diagnostics(msg))
+            controller_diag.update(parse_diagnostics(msg, 'controller'))
 
         names: list[str] = []
         collector.create_subscription(JointState, 'controller/analysis', on_analysis, STATE_QOS,
@@ -201,7 +193,6 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(collector)
         recorder = None
-        plant_params = dict(sections['plant'])
         if record:
             if out_dir is None:
                 raise ParameterError('recording needs an output directory')
@@ -209,7 +200,8 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             write_params_file(effective, sections)
             recorder = Recorder(context=context, parameter_overrides={
                 'output_dir': str(out_dir.parent), 'bag_name': out_dir.name,
-                'param_files': [str(effective)] + [str(p) for p in param_files]})
+                'param_files': [str(effective)] + [str(p) for p in param_files],
+                'record_from_reset': realtime})
             nodes.append(recorder)
             executor.add_node(recorder)
             # Controller and recorder both subscribe joint_states: the plant waits for both, so
@@ -217,10 +209,11 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             plant_params['min_subscribers'] = 2
         plant: PlantNode | None = None
         if processes:
-            loop = _ProcessLoop({**sections, 'plant': plant_params}, workdir)
+            loop = ProcessLoop({**sections, 'plant': plant_params,
+                                 'controller': controller_params}, workdir)
         else:
             controller_node = ControllerNode(
-                parameter_overrides=sections.get('controller', {}), context=context)
+                parameter_overrides=controller_params, context=context)
             nodes.append(controller_node)
             executor.add_node(controller_node)
         if recorder is not None:
@@ -234,6 +227,18 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             plant = PlantNode(parameter_overrides=plant_params, context=context)
             nodes.append(plant)
             executor.add_node(plant)
+        else:
+            assert loop is not None
+
+            def spin(done: Callable[[], bool]) -> None:
+                while not done():
+                    executor.spin_once(timeout_sec=0.01)
+
+            loop.start_plant(collector, spin, startup_timeout_s)
+            if rt_cpu is not None:
+                others = set(os.sched_getaffinity(0)) - {rt_cpu}
+                if others:
+                    pin_threads(others)  # after the forks: the children keep the full mask
         # /clock is hot too: it comes once per step, and polled only by the executor's
         # housekeeping (every 10 ms) the recorder fell behind at the compiled core's lockstep
         # rate (measured: 397 sequence gaps in 20,001 clock messages).
@@ -249,16 +254,28 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             assert loop is not None
             return loop.procs['plant'].poll() is not None
 
+        if realtime:
+            assert loop is not None
+            reset_when_streaming(collector, spinner, loop, recorder, epoch, startup_timeout_s)
         t_start = time.monotonic()
         progress = {'t': t_start, 'step': -1}
+        cpu0 = cpu_now(loop)
+        cpu_last = dict(cpu0)
+        rss_early: dict[str, float] = {}
+        rss_late: dict[str, float] = {}
 
         def check() -> None:
             now = time.monotonic()
             if loop is not None:
                 for name, proc in loop.procs.items():
-                    if proc.poll() not in (None, 0):
+                    if proc.poll() not in (None, 0, EXIT_FAULT):
                         raise RunError(f'{name} exited with code {proc.returncode}: '
                                        f'{loop.log_tail(name)}')
+                cpu_last.update(cpu_now(loop))
+                # Memory: growth from 20% of the run to its end (a leak shows as a slope).
+                rss_late.update(rss_now(loop))
+                if not rss_early and now - t_start > 0.2 * duration + 2.0:
+                    rss_early.update(rss_late)
             step = progress_now()
             if step != progress['step']:
                 progress.update(t=now, step=step)
@@ -271,22 +288,29 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
 
         spinner.spin_until(finished, check)
         wall = time.monotonic() - t_start
+        fault: str | None = None
         if plant is not None:
-            if plant.error:
+            if plant.fault:
+                fault = plant.fault
+            elif plant.error:
                 raise RunError(f'plant: {plant.error}')
             steps = plant.sim.step_index
             counters = plant.counters()
+            diagnostics.update({k: str(v) for k, v in plant.figures().items() if v is not None})
+            controller_diag.update({k: str(v) for k, v in controller_node.figures().items()})
         else:
             assert loop is not None
             code = loop.procs['plant'].returncode
-            if code != 0:
+            if code not in (0, EXIT_FAULT):
                 raise RunError(f'plant exited with code {code}: {loop.log_tail("plant")}')
-            steps = round(duration * plant_cfg.rate_hz)
             # The plant publishes a final diagnostics message on finishing.
             drain = time.monotonic() + 2.0
-            spinner.spin_until(lambda: diagnostics.get('final') == 'True'
+            spinner.spin_until(lambda: diagnostics.get('final') == 'true'
                                or time.monotonic() > drain)
-            counters = {k: int(diagnostics.get(v, -1)) for k, v in (
+            if code == EXIT_FAULT:
+                fault = diagnostics.get('fault', 'drive fault (no diagnostics)')
+            steps = int_or(diagnostics.get('step'), round(duration * plant_cfg.rate_hz))
+            counters = {k: int_or(diagnostics.get(v), 0) for k, v in (
                 ('rejected', 'rejected_commands'), ('stale', 'stale_commands'),
                 ('late', 'late_ticks'), ('missed', 'missed_commands'))}
         # Drain the analysis messages still in flight for the last samples.
@@ -300,8 +324,12 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             spinner.spin_until(lambda: all(recorder.received.get(t, 0) >= n
                                            for t, n in want.items())
                                or time.monotonic() > drain_until)
-            if loop is not None:
-                loop.close()  # the controller process is still up: stop it before closing
+        if loop is not None:
+            loop.close()  # the controller process is still up: stop it before closing
+            drain_until = time.monotonic() + 2.0  # its final diagnostics (skipped states)
+            spinner.spin_until(lambda: controller_diag.get('final') == 'true'
+                               or time.monotonic() > drain_until)
+        if recorder is not None:
             recording = recorder.close()
     finally:
         if loop is not None:
@@ -316,23 +344,45 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
     keep = [i for i, s in enumerate(stamps) if s < n_ns]
     trimmed = {k: [v[i] for i in keep] for k, v in samples.items()}
     dt = 1.0 / plant_cfg.rate_hz
-    summary: dict[str, Any] = summarize(trimmed.get('error', []), trimmed.get('effort_desired', []),
-                                        trimmed.get('voltage', []), dt)
+    summary: dict[str, Any] = {}
+    failure: DzServoError | None = None
+    if realtime:
+        rt_wall = run_wall_s(diagnostics, wall)
+        summary['realtime'] = realtime_summary(
+            diagnostics, controller_diag,
+            {n: (100.0 * (cpu_last[n] - cpu0[n]) / rt_wall if rt_wall and n in cpu_last
+                 and cpu_last[n] is not None and cpu0.get(n) is not None else None)
+             for n in cpu0},
+            float(sections['run'].get('min_on_time_ratio', MIN_ON_TIME_RATIO)))
+        wall = rt_wall
+        summary['realtime']['rss_growth_mb'] = {
+            n: round(rss_late[n] - rss_early[n], 2) if n in rss_early and n in rss_late
+            else None for n in ('plant', 'controller')}
+        if fault is None and not summary['realtime']['held']:
+            failure = RealtimeNotHeld('; '.join(summary['realtime']['failures']))
+    if fault is not None:
+        failure = DriveFault(fault)
+    summary.update(summarize(trimmed.get('error', []), trimmed.get('effort_desired', []),
+                             trimmed.get('voltage', []), dt))
     summary.update({
-        'late': counters['late'] + counters['missed'] if plant_cfg.clock_mode == 'realtime'
-        else counters['stale'],
+        'late': counters['late'] + counters['missed'] if realtime else counters['stale'],
         'rejected': counters['rejected'], 'samples': len(keep), 'steps': steps,
-        'duration_s': duration, 'wall_s': wall, 'steps_per_s': steps / wall if wall else math.nan,
+        'metrics_over': (f'samples 0..{len(keep) - 1} of {steps}' if len(keep) == steps
+                         else f'{len(keep)} of {steps} samples (the rest never reached '
+                         'dz-run)'),
+        'duration_s': duration, 'wall_s': wall, 'steps_per_s': steps / wall if wall else None,
         'clock_mode': plant_cfg.clock_mode,
         'controller': sections.get('controller', {}).get('controller', 'afrc'),
         'inverse': sections.get('controller', {}).get('inverse', 'smooth'),
     })
+    if fault is not None:
+        summary['fault'] = fault
     if recording is not None:
         summary['bag'] = recording['bag']
         summary['recorded'] = {t: v['received'] for t, v in recording['topics'].items()}
         summary['recording_loss'] = recording['sequence_gaps'] + recording['stamp_gaps']
     return RunResult(scenario=scenario, summary=summary, steps=steps, wall_s=wall,
-                     out_dir=out_dir, samples=trimmed)
+                     out_dir=out_dir, samples=trimmed, failure=failure)
 
 
 def identify_deadzone(sections: dict[str, dict[str, Any]], output: Path, *,

@@ -12,6 +12,13 @@ Subscribes ``joint_states``; for every new state it runs the :class:`~dz_control
   internals (adaptive estimates...). One message per state, same stamp, so a bag holds all that
   analysis needs.
 
+In realtime (``clock_mode: realtime``) the state subscription is best effort and keeps only the
+newest state: the controller never computes on a state older than the newest it holds, and it
+counts the states it never saw (``skipped_states``, from the stamp gaps). When the regulated
+joint's error exceeds ``following_error_limit`` it faults instead of diverging: it commands
+0 V from then on, publishes ``drive/fault`` (``std_msgs/String``, latched), which sends the
+plant torque off and ends the run, and its diagnostics go to ERROR.
+
 Each state is answered exactly once (a repeated stamp is ignored and counted; an older stamp
 means the plant was reset, so the controller resets too). The sample period is taken from
 consecutive stamps. Gains, ``k_dz`` and the dead-zone estimates can be changed at run time; the
@@ -19,7 +26,10 @@ controller kind, inverse kind and model are fixed for the node's life.
 """
 from __future__ import annotations
 
+import math
+import signal
 import sys
+import threading
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -28,17 +38,18 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from dz_control.config import build_control_law, controller_config, controller_defaults
 from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
-from dz_plant.errors import ParameterError, report_error
-from dz_plant.rt import set_realtime_priority
-from dz_plant.ros.qos import STATE_QOS
+from dz_plant.errors import EXIT_FAULT, EXIT_OK, ParameterError, report_error
 from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.params import SchemaNode
-from dz_plant.ros.qos import stamp_to_ns
+from dz_plant.ros.qos import FAULT_QOS, REALTIME_QOS, STATE_QOS, stamp_to_ns
+from dz_plant.rt import apply_placement
 
 __all__ = ['ANALYSIS_FIELDS', 'ControllerNode', 'analysis_names', 'main']
 
@@ -46,6 +57,10 @@ __all__ = ['ANALYSIS_FIELDS', 'ControllerNode', 'analysis_names', 'main']
 ANALYSIS_FIELDS = ('reference', 'reference_velocity', 'error', 'effort_desired', 'voltage')
 
 _DEFAULT_PERIOD_NS = 500_000  # 2 kHz, used for the first sample only
+
+#: Samples in a row inside the following-error limit before the limit is armed (0.1 s at
+#: 2 kHz); see ControllerNode._check_following_error.
+CAPTURE_SAMPLES = 200
 
 
 def analysis_names(signals: Mapping[str, Any]) -> list[str]:
@@ -76,26 +91,41 @@ class ControllerNode(SchemaNode):
         self.config = controller_config(values)
         self._values = self.config.values
         self.law, _ = build_control_law(self.config)
+        # One sample now, then start over: the first call loads the compiled kernels (hundreds
+        # of ms), which must not delay the answer to the plant's first state.
+        n = len(self.config.model.joint_names)
+        self.law.compute_values(0.0, np.zeros(n), np.zeros(n), _DEFAULT_PERIOD_NS * 1e-9)
+        self.law.reset()
         self.command_timeout_s = float(self._values['command_timeout_s'])
+        self.realtime = self._values['clock_mode'] == 'realtime'
+        self.following_error_limit = float(self._values['following_error_limit'])
         self.actuated_name: str | None = None
         self.answered = 0
         self.duplicates = 0
         self.resets = 0
+        self.skipped_states = 0   # realtime: states never computed on (stamp gaps)
+        self.fault: str | None = None
+        self._captured = 0        # samples in a row inside the following-error limit
+        self.placement: list[str] | None = None
+        self._period_ns: int | None = None   # smallest stamp step seen: the plant's period
         self._last_ns: int | None = None
         self._last_wall = time.monotonic()
         self._plant_silent = False
 
         self._cmd_pub = self.create_publisher(JointState, 'drive/command', STATE_QOS)
         self._analysis_pub = self.create_publisher(JointState, 'controller/analysis', STATE_QOS)
+        self._fault_pub = self.create_publisher(String, 'drive/fault', FAULT_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS, raw=True)
+        self.create_subscription(JointState, 'joint_states', self._on_state,
+                                 REALTIME_QOS if self.realtime else STATE_QOS, raw=True)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(1.0, self._watchdog)
         self._state_layout: JointStateLayout | None = None
         self._cmd_layout: JointStateLayout | None = None
         self._analysis_layout: JointStateLayout | None = None
         self.get_logger().info(
-            f'controller ready: {name} + {self.law.inverse} inverse, model {self._values["model"]}')
+            f'controller ready: {name} + {self.law.inverse} inverse, model {self._values["model"]}'
+            f', {self._values["clock_mode"]}')
 
     # -- the loop -----------------------------------------------------------------------------
     def _on_state(self, data: bytes) -> None:
@@ -125,21 +155,66 @@ class ControllerNode(SchemaNode):
             if ns < self._last_ns:  # the plant was reset: start over
                 self.law.reset()
                 self.resets += 1
+                self.skipped_states = 0
+                self._captured = 0
                 self._last_ns = None
         dt_ns = ns - self._last_ns if self._last_ns is not None else _DEFAULT_PERIOD_NS
+        if self._last_ns is not None:
+            # The plant's period is the smallest stamp step seen; a larger step skipped states
+            # (realtime: the newest-only reader dropped them while we computed).
+            if self._period_ns is None or dt_ns < self._period_ns:
+                self._period_ns = dt_ns
+            self.skipped_states += max(round(dt_ns / self._period_ns) - 1, 0)
         self._last_ns = ns
         self._last_wall = time.monotonic()
         # [voltage, effort, x_d, x_d', error, *signals] (ControlLaw.compute_values)
         out = self.law.compute_values(ns * 1e-9, np.asarray(position), np.asarray(velocity),
                                       dt_ns * 1e-9)
+        if self.fault is not None and not self.realtime:
+            return  # lockstep after a fault: no more answers, so the plant takes no more steps
+        self._check_following_error(out[4], ns)
         # Raw CDR from templates (dz_plant.ros.cdr): a message object cost 8-30 us per publish.
-        self._cmd_pub.publish(self._cmd_layout.encode(ns, effort=out[:1]))
+        self._cmd_pub.publish(self._cmd_layout.encode(
+            ns, effort=out[:1] if self.fault is None else (0.0,)))
         self.answered += 1
         if self._analysis_layout is None:
             names = analysis_names(dict.fromkeys(self.law.signals_names))
             self._analysis_layout = JointStateLayout(names, len(names))
         self._analysis_pub.publish(self._analysis_layout.encode(
             ns, position=[out[2], out[3], out[4], out[1], out[0], *out[5:]]))
+
+    def _check_following_error(self, error: float, ns: int) -> None:
+        """Trip when ``|error|`` leaves ``following_error_limit`` once the loop has captured
+        the reference (inside the limit for :data:`CAPTURE_SAMPLES` samples in a row), or at
+        once when the error is not finite.
+
+        Why the capture: a drive monitors the following error while it is enabled. A
+        controller that joins a plant streaming with torque off (or whose first samples run
+        before the loop is placed) sees the reference run away from a motor that is not yet
+        driven; that is not a loop that cannot keep up, and tripping there made every
+        realtime start fault (measured: |e| = 0.2-0.5 rad at t = 0.5-2.3 s before the first
+        fresh command). After a reset the reference starts at the state, so it is captured at
+        once.
+        """
+        limit = self.following_error_limit
+        if self.fault is not None or limit <= 0.0:
+            return
+        size = abs(error)
+        if size <= limit:
+            self._captured = min(self._captured + 1, CAPTURE_SAMPLES)
+            return
+        if self._captured >= CAPTURE_SAMPLES or not math.isfinite(size):
+            self._trip(f'following error |e| = {size:.6g} > following_error_limit = '
+                       f'{limit:g} at t = {ns * 1e-9:.4f} s')
+        else:
+            self._captured = 0
+
+    def _trip(self, reason: str) -> None:
+        """Fault instead of diverging: 0 V from now on, and drive/fault to the plant."""
+        self.fault = reason
+        self.get_logger().error(f'fault: {reason}; commanding 0 V and torque off')
+        self._fault_pub.publish(String(data=reason))
+        self.publish_diagnostics()
 
     def _watchdog(self) -> None:
         silent = time.monotonic() - self._last_wall > self.command_timeout_s
@@ -148,13 +223,35 @@ class ControllerNode(SchemaNode):
             if silent and self.answered:
                 self.get_logger().warning(
                     f'no joint state for {self.command_timeout_s} s: not commanding')
+        self.publish_diagnostics()
+
+    def figures(self) -> dict[str, Any]:
+        """Counters for summaries and diagnostics (numbers)."""
+        return {'answered': self.answered, 'duplicate_states': self.duplicates,
+                'resets': self.resets, 'skipped_states': self.skipped_states}
+
+    def publish_diagnostics(self, final: bool = False) -> None:
+        """The controller's status: ERROR on a fault, WARN when the plant fell silent or the
+        host refused the realtime placement, else OK."""
+        silent = self._plant_silent and self.answered
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: controller'
-        status.level = DiagnosticStatus.WARN if silent and self.answered else DiagnosticStatus.OK
-        status.message = 'plant silent' if silent and self.answered else 'running'
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in {
-            'answered': self.answered, 'duplicate_states': self.duplicates,
-            'resets': self.resets, **self.law.signals()}.items()]
+        status.hardware_id = f'{self.get_namespace().rstrip("/")}/{self.get_name()}'
+        if self.fault is not None:
+            status.level, status.message = DiagnosticStatus.ERROR, f'fault: {self.fault}'
+        elif silent:
+            status.level, status.message = DiagnosticStatus.WARN, 'plant silent'
+        elif self.placement:
+            status.level = DiagnosticStatus.WARN
+            status.message = 'realtime placement refused: ' + '; '.join(self.placement)
+        else:
+            status.level, status.message = DiagnosticStatus.OK, 'running'
+        values: dict[str, Any] = {**self.figures(), **self.law.signals(), 'final': final}
+        if self.placement is not None:
+            values['placement'] = '; '.join(self.placement) or 'ok'
+        status.values = [KeyValue(key=k, value=str(v).lower() if isinstance(v, bool) else str(v))
+                         for k, v in values.items()
+                         if v is not None and not (isinstance(v, float) and math.isnan(v))]
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [status]
@@ -189,7 +286,7 @@ def main(args: list[str] | None = None) -> int:
     """Executable ``controller`` / ``dz-controller``.
 
     Returns:
-        0 on shutdown, 2 on invalid parameters.
+        0 on shutdown, 2 on invalid parameters, 4 after a following-error fault.
     """
     rclpy.init(args=args)
     try:
@@ -197,26 +294,52 @@ def main(args: list[str] | None = None) -> int:
     except ParameterError as err:
         rclpy.try_shutdown()
         return report_error('controller', err)
-    priority = int(node._values['realtime_priority'])
-    if priority > 0:
-        why = set_realtime_priority(priority)
-        node.get_logger().info(why or f'SCHED_FIFO priority {priority}')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    placed = {'n': 0, 'at': 0.0}
+    loop_tid = threading.get_native_id()
+
+    def place() -> None:
+        # At the first state (the plant matched), and twice more 0.5 s apart: discovery
+        # creates DDS threads after the first placement.
+        now = time.monotonic()
+        if node.realtime and node.answered and placed['n'] < 3 and now - placed['at'] > 0.5:
+            v = node._values
+            notes = apply_placement([loop_tid], int(v['realtime_priority']),
+                                    int(v['dds_priority']), int(v['cpu']))
+            if notes and notes != node.placement:
+                node.get_logger().warning('realtime placement refused, running anyway: '
+                                          + '; '.join(notes))
+            node.placement = notes
+            placed['n'] += 1
+            placed['at'] = now
+
     # Take joint states directly (the executor's per-callback wait-set rebuild costs more than
-    # the control law). Busy-poll for busy_poll_s after each state, then block in a wait set:
-    # at 2 kHz the loop never blocks, which cut the state-to-command round trip from 386 to
-    # 140 us median (measured, loaded host); when the plant stops the process goes idle.
+    # the control law). Lockstep: busy-poll for busy_poll_s after each state, then block in a
+    # wait set: at 2 kHz the loop never blocks, which cut the state-to-command round trip from
+    # 386 to 140 us median (measured, loaded host). Realtime: always block (the loop shares a
+    # CPU with the plant under SCHED_FIFO, where polling would starve it).
+    idle_after = 0.0 if node.realtime else float(node._values['busy_poll_s'])
+    # Housekeeping (timers, parameter services) every 50 ms in realtime: an executor turn
+    # costs about 0.5 ms here, 5% of the shared CPU at the lockstep's 10 ms.
     spinner = DirectSpinner(executor, hot_subscriptions([node], ('joint_states',)),
-                            idle_after_s=float(node._values['busy_poll_s']))
+                            housekeeping_s=0.05 if node.realtime else 0.01,
+                            idle_after_s=idle_after)
     try:
-        spinner.spin_until(lambda: not rclpy.ok())
+        spinner.spin_until(lambda: not rclpy.ok(), place, check_every_s=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            node.publish_diagnostics(final=True)  # the counters of the whole run, for dz-run
+            node._diag_pub.wait_for_all_acked(Duration(seconds=0.5))
+        except Exception:  # noqa: BLE001 - the context is already shut down
+            pass
+        code = EXIT_FAULT if node.fault else EXIT_OK
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == '__main__':

@@ -1,8 +1,8 @@
-"""Measurement probes for dz-bench: a realtime run with its final diagnostics and per-process
-CPU, the lockstep plant against a trivial responder, and a recorder under a publishing load."""
+"""Measurement probes for dz-bench: a recorded realtime run through dz-run's composition (with
+or without a CPU hog), the lockstep plant against a trivial responder, and a recorder under a
+publishing load."""
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import time
@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
@@ -20,82 +19,64 @@ from sensor_msgs.msg import JointState
 
 from dz_control.bag import BagReader
 from dz_control.errors import RunError
-from dz_control.procfs import cpu_seconds, rss_mb
-from dz_control.ros.compose import parse_diagnostics, stop_processes, write_params_file
+from dz_plant.errors import DriveFault
+from dz_control.ros.compose import run_scenario, stop_processes
 from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_plant.ros.plant_node import PlantNode
 from dz_plant.ros.qos import STATE_QOS, ns_to_stamp
 
-__all__ = ['lockstep_trivial_once', 'publish_at', 'realtime_once', 'recording_once']
+__all__ = ['REALTIME_FIGURES', 'cpu_hog', 'lockstep_trivial_once', 'publish_at', 'realtime_once',
+           'recording_once']
 
 
-def realtime_once(sections: dict[str, dict[str, Any]], workdir: Path) -> dict[str, float]:
-    """One realtime run: controller and plant processes; figures from the plant's final
-    diagnostics, CPU and memory from /proc."""
+#: Numeric figures of a realtime run, from the summary's ``realtime`` object.
+REALTIME_FIGURES = ('on_time_ratio', 'latency_p50_us', 'latency_p99_us', 'jitter_p50_us',
+                    'jitter_p99_us', 'jitter_max_us',
+                    'rate_hz', 'missed', 'stale', 'skipped_states', 'torque_off_events',
+                    'late_ticks', 'overruns')
 
 
-    duration_s = float(sections['run']['duration_s'])
-    params = workdir / 'bench_params.yaml'
-    write_params_file(params, sections)
-    env = dict(os.environ)
-    procs = {name: subprocess.Popen([sys.executable, '-m', module, '--ros-args',
-                                     '--params-file', str(params)],
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-             for name, module in (('controller', 'dz_control.ros.controller_node'),
-                                  ('plant', 'dz_plant.ros.plant_node'))}
-    context = Context()
-    rclpy.init(context=context, args=[])
-    node = Node('bench_probe', context=context)
-    final: dict[str, str] = {}
+def cpu_hog() -> subprocess.Popen[Any]:
+    """A one-core CPU hog (a Python busy loop, normal priority, any CPU)."""
+    return subprocess.Popen([sys.executable, '-c', 'while True: pass'])
 
-    def on_diag(msg: DiagnosticArray) -> None:
-        values = parse_diagnostics(msg)
-        if values.get('final') == 'True':
-            final.update(values)
 
-    node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, 100)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    cpu0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
-    t0 = time.monotonic()
-    rss_early: dict[str, float] = {}
-    rss_late: dict[str, float] = {}
-    deadline = t0 + duration_s + 60.0
+def realtime_once(sections: dict[str, dict[str, Any]], workdir: Path,
+                  hog: bool = False) -> dict[str, Any]:
+    """One recorded realtime run through dz-run's composition (:func:`run_scenario`), as a
+    user runs it: the figures of its ``realtime`` object, its tracking RMSE, its outcome
+    (``held``, ``not_held`` or ``fault``) and whether its counters agree with its bag.
+
+    Args:
+        hog: Run a one-core CPU hog beside it.
+    """
+    bag = workdir / f'rt-{time.monotonic_ns()}'
+    hog_proc = cpu_hog() if hog else None
     try:
-        while procs['plant'].poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.2)
-            elapsed = time.monotonic() - t0
-            if not rss_early and elapsed > 0.2 * duration_s + 5.0:
-                rss_early = {n: rss_mb(p.pid) for n, p in procs.items()}
-            if procs['plant'].poll() is None:
-                rss_late = {n: rss_mb(p.pid) for n, p in procs.items()}
-                cpu1 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
-                wall = elapsed
-        end = time.monotonic() + 3.0
-        while not final and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.1)
+        result = run_scenario('pmsm', sections, out_dir=bag, record=True)
+    except DriveFault as err:  # faulted while streaming, before sample 0
+        return {'outcome': 'fault', 'fault': str(err)}
     finally:
-        stop_processes(procs.values(), timeout_s=10.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    if not final:
-        raise RunError('the plant published no final diagnostics (did it start?)')
-    ticks = int(final['ticks'])
-    missed = int(final['missed_commands'])
-    out = {
-        'rate_hz': float(final['rate_hz']),
-        'jitter_p50_us': float(final['jitter_p50_us']),
-        'jitter_p99_us': float(final['jitter_p99_us']),
-        'jitter_max_us': float(final['jitter_max_us']),
-        'latency_p50_us': float(final['latency_p50_us']),
-        'latency_p99_us': float(final['latency_p99_us']),
-        'on_time_ratio': 1.0 - missed / ticks if ticks else float('nan'),
-        'late_ticks': float(final['late_ticks']),
-    }
-    for n in procs:
-        out[f'cpu_percent_{n}'] = 100.0 * (cpu1[n] - cpu0[n]) / wall
-        if rss_early:
-            out[f'rss_growth_mb_{n}'] = rss_late[n] - rss_early[n]
+        if hog_proc is not None:
+            hog_proc.kill()
+            hog_proc.wait()
+    s = result.summary
+    rt = s['realtime']
+    out: dict[str, Any] = {k: rt[k] for k in REALTIME_FIGURES}
+    out['cpu_percent'] = rt['cpu_percent']
+    out['rss_growth_mb'] = rt.get('rss_growth_mb', {})
+    out['tracking_rmse'] = s['tracking_rmse']
+    out['outcome'] = ('fault' if s.get('fault') else 'held' if rt['held'] else 'not_held')
+    if s.get('fault'):
+        out['fault'] = s['fault']
+    rec = s.get('recorded', {})
+    steps = s['steps']
+    # The bag holds states 0..N and the answers to every state the controller computed on.
+    out['bag_consistent'] = bool(
+        rec.get('/joint_states') == steps + 1 and rt['skipped_states'] is not None
+        and abs(rec.get('/drive/command', 0) + rt['skipped_states'] - (steps + 1)) <= 1)
+    out['bag_counts'] = {'joint_states': rec.get('/joint_states'),
+                         'drive_command': rec.get('/drive/command'), 'steps': steps}
     return out
 
 

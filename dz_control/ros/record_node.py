@@ -28,7 +28,7 @@ import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -36,10 +36,21 @@ import rclpy
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                       ReliabilityPolicy)
-from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
-                                QosTime)
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 
 from dz_control.bag import BagError, BagWriter, header_stamp_ns, typestore
 from dz_control.errors import RecordingError
@@ -92,6 +103,9 @@ class TopicStats:
     publishers: int = 0
     first_stamp: int = -1
     last_stamp: int = -1
+    discarded: int = 0
+    _waiting: bool = field(default=False, repr=False)
+    _pre_last: int = field(default=-1, repr=False)
     _last_seq: int = field(default=-1, repr=False)
     _period_ns: int = field(default=0, repr=False)
     _stamped: bool = field(default=False, repr=False)
@@ -104,7 +118,8 @@ class TopicStats:
         return {'type': self.msgtype, 'received': self.received,
                 'sequence_gaps': self.sequence_gaps, 'stamp_gaps': self.stamp_gaps,
                 'duplicates': self.duplicates, 'resets': self.resets,
-                'publishers': self.publishers}
+                'publishers': self.publishers,
+                **({'discarded_before_reset': self.discarded} if self.discarded else {})}
 
 
 def _to_rosbags_qos(profile: QoSProfile) -> Qos:
@@ -166,7 +181,7 @@ class Recorder(SchemaNode):
         p = self._declare_all()
         self.duration_s = float(p['duration_s'])
         self.bag_path = Path(p['output_dir']) / (
-            p['bag_name'] or f'recording-{datetime.now(timezone.utc):%Y%m%dT%H%M%SZ}')
+            p['bag_name'] or f'recording-{datetime.now(UTC):%Y%m%dT%H%M%SZ}')
         custom = {'dz_servo.recorder_parameters': yaml.safe_dump(p, sort_keys=True)}
         for name in p['param_files']:
             try:
@@ -182,6 +197,7 @@ class Recorder(SchemaNode):
         self._rate_hz = float(p['rate_hz'])
         self._depth = int(p['queue_depth'])
         self._drain = int(p['drain_max'])
+        self._from_reset = bool(p['record_from_reset'])
         self._periodic = {self.resolve_topic_name(t) for t in p['periodic_topics']}
         self._lock = threading.Lock()
         self.stats: dict[str, TopicStats] = {}
@@ -212,12 +228,12 @@ class Recorder(SchemaNode):
             'param_files': [''], 'periodic_topics': list(_PERIODIC), 'rate_hz': 2000.0,
             'queue_depth': 10000, 'chunk_interval_s': 0.5, 'chunk_size': 1024 * 1024,
             'compression': 'zstd', 'split_duration_s': 0.0, 'split_size_mb': 0.0,
-            'duration_s': 0.0, 'drain_max': 256,
+            'duration_s': 0.0, 'drain_max': 256, 'record_from_reset': False,
         }
         out: dict[str, Any] = {}
         for name, default in defaults.items():
             # Numbers are dynamically typed so that 'rate_hz:=2000' (an integer) is accepted.
-            numeric = isinstance(default, (int, float))
+            numeric = isinstance(default, (int, float)) and not isinstance(default, bool)
             value = self.declare_parameter(
                 name, default, ParameterDescriptor(dynamic_typing=numeric)).value
             if numeric:
@@ -268,6 +284,9 @@ class Recorder(SchemaNode):
         stats = TopicStats(topic, msgtype)
         stats._stamped = bool(fields) and fields[0][1][1] in _STAMPED_FIRST
         stats._periodic = stats._stamped and topic in self._periodic
+        # record_from_reset: a periodic topic is recorded from its first message after the
+        # plant's ~/reset (its stamp goes back); dz-run starts a realtime run's sample 0 so.
+        stats._waiting = stats._periodic and self._from_reset
         if self._rate_hz > 0:
             stats._period_ns = round(1e9 / self._rate_hz)
         self.stats[topic] = stats
@@ -311,9 +330,20 @@ class Recorder(SchemaNode):
         with self._lock:
             if self._closed:
                 return
+            if stats._waiting and len(data) >= 12:
+                stamp = header_stamp_ns(data)
+                if stats._pre_last < 0 or stamp >= stats._pre_last:
+                    stats._pre_last = stamp  # before the reset: not part of the run
+                    stats.discarded += 1
+                    stats._last_seq = seq or stats._last_seq
+                    return
+                stats._waiting = False
             if not stats._topic_id:
                 self._register(stats)
-            if seq and stats.publishers == 1:
+            # Sequence numbers are per publisher and the message info carries no publisher
+            # id: counted on the one-publisher streams only (diagnostics has a publisher
+            # per node, and one that joined after registration read as 12 false gaps).
+            if seq and stats.publishers == 1 and (stats._periodic or stats.topic == '/clock'):
                 if stats._last_seq >= 0 and seq > stats._last_seq + 1:
                     stats.sequence_gaps += seq - stats._last_seq - 1
                 stats._last_seq = seq
@@ -368,6 +398,11 @@ class Recorder(SchemaNode):
     def matched(self) -> dict[str, int]:
         """Publishers matched per subscribed topic (for a run to wait before starting)."""
         return {t: s.get_publisher_count() for t, s in self._subs.items()}
+
+    def saw_traffic(self) -> bool:
+        """True when every periodic topic recorded has carried a message (kept or not)."""
+        periodic = [self.stats[t] for t in sorted(self._periodic & set(self._subs))]
+        return all(st.received or st.discarded for st in periodic)
 
     def all_matched(self, topics: Sequence[str] | None = None) -> bool:
         """True when every topic of ``topics`` has a publisher.

@@ -25,6 +25,7 @@ from typing import Any
 
 from dz_control.errors import report_error
 from dz_control.fileio import check_writable, write_json_atomic
+from dz_control.realtime import format_realtime
 from dz_control.ros.compose import SUMMARY_KEYS, RunResult, identify_deadzone, run_scenario
 from dz_control.scenario import apply_overrides, load_scenario, scenario_path
 from dz_plant.errors import DzServoError, ParameterError
@@ -73,7 +74,7 @@ def format_summary(result: RunResult) -> str:
         ('controller + inverse', f'{s["controller"]} + {s["inverse"]}'),
         ('clock mode', s['clock_mode']),
         ('sim time (s)', f'{s["duration_s"]:g} ({s["steps"]} steps, {s["wall_s"]:.2f} s wall, '
-                         f'{s["steps_per_s"]:.0f} steps/s)'),
+                         f'{s["steps_per_s"] or 0:.0f} steps/s)'),
         ('tracking RMSE', f'{s["tracking_rmse"]:.4e}'),
         ('max |error|', f'{s["max_error"]:.4e}'),
         ('final |error|', f'{s["final_error"]:.4e}'),
@@ -84,7 +85,11 @@ def format_summary(result: RunResult) -> str:
         ('rejected', str(s['rejected'])),
     ]
     width = max(len(r[0]) for r in rows)
-    return '\n'.join(f'{k:<{width}}  {v}' for k, v in rows)
+    # What failed comes first, not buried in the table.
+    head = [f'DRIVE FAULT: {s["fault"]}'] if s.get('fault') else []
+    if 'realtime' in s:
+        head += format_realtime(s['realtime'])
+    return '\n'.join(head + [f'{k:<{width}}  {v}' for k, v in rows])
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -173,5 +178,7 @@ def main(argv: Sequence[str]) -> int:
             print(f'summary JSON: {args.json}')
     except (DzServoError, OSError) as err:
         return report_error('dz-run', err)
+    if result.failure is not None:  # a fault or a realtime run that did not hold: 4 or 5
+        return report_error('dz-run', result.failure)
     return 0
 

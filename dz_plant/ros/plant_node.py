@@ -8,15 +8,24 @@ Topics (relative names, so namespaces and remapping work):
   ``effort = [amplifier input voltage (V)]``, ``header.stamp`` = the stamp of the state it answers;
 * publishes ``diagnostics`` (about 1 Hz) and, in lockstep, ``/clock``.
 
-Services: ``~/reset`` (``std_srvs/Trigger``), ``~/lock_rotor`` (``std_srvs/SetBool``).
+Subscribes ``drive/fault`` (``std_msgs/String``): a fault latches torque off and ends the run.
+
+Services: ``~/reset`` (``std_srvs/Trigger``: back to sample 0; every counter starts over), ``~/lock_rotor`` (``std_srvs/SetBool``).
 
 Clock modes:
 
-* ``realtime``: a dedicated thread ticks at ``rate_hz`` against the wall clock. At tick ``k + 1``
-  it integrates ``[t_k, t_{k+1})`` with the newest valid command (the answer to state ``k`` when it
-  arrived in time) and publishes state ``k + 1``. Physics time is exact (``k dt``) even when a
-  tick is late; late ticks are counted. Without a valid command for ``command_timeout_s`` the
-  drive goes torque-off and says so in diagnostics; it resumes when commands return.
+* ``realtime``: a dedicated thread ticks at ``rate_hz`` against the wall clock, streaming from
+  the start (torque off until a fresh command, as a drive does). After publishing state ``k``
+  it blocks in an rcl wait set for the answer, then sleeps to about 150 us before the next
+  deadline and spins to it; at tick ``k + 1`` it integrates ``[t_k, t_{k+1})`` with the newest
+  *fresh* command (one answering one of the last ``max_command_age`` states; any other is
+  counted stale, is never applied and does not feed the watchdog) and publishes state
+  ``k + 1``. Without a fresh command the drive applies 0 V, and after ``command_timeout_s``
+  it goes torque-off (diagnostics ERROR). Physics time is exact (``k dt``) even when a tick is
+  late. The executable places itself for the measured design (``cpu``, ``realtime_priority``,
+  ``dds_priority``, ``keep_awake``; see :mod:`dz_plant.rt`). ``drive/fault``
+  (``std_msgs/String``, latched) from the controller latches torque off and ends the run (exit
+  4).
 * ``lockstep``: state ``k`` is published, and step ``k`` is integrated only when the command
   stamped with state ``k``'s stamp arrives. Identical inputs give bit-identical runs. A state
   left unanswered for ``lockstep_timeout_s`` is an error (the node reports it and stops) rather
@@ -24,6 +33,7 @@ Clock modes:
 """
 from __future__ import annotations
 
+import math
 import signal
 import sys
 import threading
@@ -40,25 +50,36 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from dz_plant.config import build_plant, plant_defaults
 from dz_plant.deadzone import DeadZone
-from dz_plant.drive import CommandGate, TimingStats, Watchdog
-from dz_plant.errors import CommandError, ParameterError, report_error
-from dz_plant.rt import set_realtime_priority
+from dz_plant.drive import CommandGate, TimingStats, Watchdog, Window
+from dz_plant.errors import (
+    EXIT_FAILED,
+    EXIT_FAULT,
+    EXIT_OK,
+    CommandError,
+    ParameterError,
+    report_error,
+)
+from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.params import SchemaNode
-from dz_plant.ros.qos import STATE_QOS, ns_to_stamp, stamp_to_ns
-from dz_plant.ros.take import take_all
+from dz_plant.ros.qos import (
+    COMMAND_QOS,
+    FAULT_QOS,
+    STATE_QOS,
+    ns_to_stamp,
+    stamp_to_ns,
+)
+from dz_plant.ros.realtime_loop import RealtimeLoop
+from dz_plant.rt import KeepAwake
 
 __all__ = ['PlantNode', 'main']
 
-#: Sleep until this long before a realtime deadline, then yield until it (ns).
-_SLEEP_MARGIN_NS = 150_000
-#: Re-anchor the realtime schedule when a tick is this late (ns), rather than catching up.
-_MAX_BEHIND_NS = 20_000_000
 
-class PlantNode(SchemaNode):
+class PlantNode(RealtimeLoop, SchemaNode):
     """Servo-drive plant emulator node (see the module docstring).
 
     Args:
@@ -87,31 +108,52 @@ class PlantNode(SchemaNode):
         self._lock = threading.RLock()  # guards the simulator against service callbacks
         self.gate = CommandGate(self.actuated_name, self.period_ns)
         self.watchdog = Watchdog(self.config.command_timeout_s)
+        self.max_command_age = int(values['max_command_age'])
+        self._margin_ns = int(values['spin_margin_us'] * 1000)
         self.late_ticks = 0        # realtime ticks that started more than one period late
         self.missed_commands = 0   # realtime ticks with no fresh answer to the previous state
         self.overruns = 0          # realtime schedule re-anchored after a stall > 20 ms
         self.error: str | None = None
+        self.exit_code = EXIT_OK
+        self.fault: str | None = None
+        self.placement: list[str] | None = None  # None: not placed (in-process node)
+        #: Called (executor thread) right after the tick thread started: the executable's
+        #: placement (main()).
+        self.on_tick_thread: Any = None
         self.finished: Future = Future()
         self._stats = TimingStats()
+        self._window = Window()
+        self._level_reason = ''
         self._publish_wall_ns: dict[int, int] = {}
         self._voltage = 0.0
         self._waiting_since_ns = time.monotonic_ns()
         self._started = False
+        # wait_for_reset: duration_s counts from the first ~/reset (dz-run's sample 0).
+        self._epoch = not (values['wait_for_reset'] and not self.lockstep)
+        self.resets = 0
 
         self._state_pub = self.create_publisher(JointState, 'joint_states', STATE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         # /clock as deep as the states: one per step, and a recorder must not lose its tail.
         self._clock_pub = (self.create_publisher(Clock, '/clock', STATE_QOS) if self.lockstep
                            else None)
-        # In realtime the tick thread takes the commands itself, right before each step. The
-        # subscription then lives on a private node that no executor spins: an executor would
-        # wake on every command and take the GIL from the tick thread for nothing.
+        # In realtime the tick thread takes the commands itself, raw, newest only, right after
+        # publishing each state. The subscription then lives on a private node that no
+        # executor spins: an executor would wake on every command and take the GIL from the
+        # tick thread for nothing.
         self._io: Node | None = None
-        if self.config.clock_mode == 'realtime':
+        if self.lockstep:
+            self._cmd_sub = self.create_subscription(
+                JointState, 'drive/command', self._on_command, STATE_QOS)
+        else:
             self._io = Node(f'{self.get_name()}_io', namespace=self.get_namespace(),
                             context=self.context, start_parameter_services=False)
-        self._cmd_sub = (self._io or self).create_subscription(
-            JointState, 'drive/command', self._on_command, STATE_QOS)
+            self._cmd_sub = self._io.create_subscription(
+                JointState, 'drive/command', lambda _: None, COMMAND_QOS, raw=True)
+        self._cmd_layout = JointStateLayout([self.actuated_name], 0, 0, 1)
+        self._state_layout = JointStateLayout(self.joint_names, len(self.joint_names),
+                                              len(self.joint_names), len(self.joint_names))
+        self.create_subscription(String, 'drive/fault', self._on_fault, FAULT_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/lock_rotor', self._on_lock)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -148,27 +190,38 @@ class PlantNode(SchemaNode):
 
     # -- publishing -----------------------------------------------------------------------
     def _publish_state(self) -> None:
-        msg = self._msg
-        step, msg.position, msg.velocity, msg.effort = self.sim.readings()
-        ns_to_stamp(step * self.period_ns, msg.header.stamp)
-        self._publish_wall_ns[step] = time.monotonic_ns()
+        step, position, velocity, effort = self.sim.readings()
+        stamp = step * self.period_ns
+        # Wall clock (CLOCK_REALTIME), the clock of rmw's received_timestamp: a command's
+        # latency is its arrival at this process (stamped by the DDS receive thread) minus
+        # the state's publish time.
+        self._publish_wall_ns[step] = time.time_ns() if not self.lockstep else time.monotonic_ns()
         if len(self._publish_wall_ns) > 4096:
             for k in sorted(self._publish_wall_ns)[:2048]:
                 del self._publish_wall_ns[k]
         if self._clock_pub is not None:
             clock = Clock()
-            ns_to_stamp(step * self.period_ns, clock.clock)
+            ns_to_stamp(stamp, clock.clock)
             self._clock_pub.publish(clock)
-        self._state_pub.publish(msg)
+        if self.lockstep:
+            msg = self._msg
+            msg.position, msg.velocity, msg.effort = position, velocity, effort
+            ns_to_stamp(stamp, msg.header.stamp)
+            self._state_pub.publish(msg)
+        else:
+            # Raw CDR (dz_plant.ros.cdr): the round trip runs inside this call on the shared
+            # CPU, and a message object doubled it (p50 about 131 against 65 us, measured).
+            self._state_pub.publish(self._state_layout.encode(stamp, position, velocity, effort))
 
     def _done(self) -> bool:
-        return self.duration_s > 0.0 and self.sim.step_index * self.period_ns >= round(
+        return self._epoch and self.duration_s > 0.0 and self.sim.step_index * self.period_ns >= round(
             self.duration_s * 1e9)
 
-    def _finish(self, error: str | None = None) -> None:
+    def _finish(self, error: str | None = None, code: int = EXIT_FAILED) -> None:
         self._running = False
         if error is not None and self.error is None:
             self.error = error
+            self.exit_code = code
             self.get_logger().error(error)
         if not self.finished.done():
             self._publish_diagnostics(final=True)
@@ -176,6 +229,7 @@ class PlantNode(SchemaNode):
 
     # -- commands -------------------------------------------------------------------------
     def _on_command(self, msg: JointState) -> None:
+        """Lockstep: apply the answer to the current state and publish the next one."""
         now = time.monotonic_ns()
         gate = self.gate
         try:
@@ -205,10 +259,6 @@ class PlantNode(SchemaNode):
                 if self._done():
                     self._finish()
             return
-        with self._lock:
-            if gate.realtime_accepts(step, self.sim.step_index):
-                self._voltage = v
-                self.watchdog.feed(now)
 
     # -- lockstep ---------------------------------------------------------------------------
     def _lockstep_start(self) -> None:
@@ -234,83 +284,31 @@ class PlantNode(SchemaNode):
         return (self._state_pub.get_subscription_count() >= self.config.min_subscribers
                 and self._cmd_sub.get_publisher_count() > 0)
 
-    def _realtime_start(self) -> None:
-        if self.config.wait_for_commander and not self._commander_connected():
-            return
-        self._start_timer.cancel()
-        if self._thread is None:
-            self._running = True
-            self._thread = threading.Thread(target=self._realtime_loop, name='plant-rt',
-                                            daemon=True)
-            self._thread.start()
-
-    def _realtime_loop(self) -> None:
-        try:
-            self._realtime_ticks()
-        except Exception as err:  # noqa: BLE001 - reported, never a silent thread death
-            if self._running and rclpy.ok(context=self.context):
-                self._finish(f'realtime loop failed: {type(err).__name__}: {err}')
-            # else: the context was shut down under us (Ctrl-C before destroy_node): quiet exit
-
-    def _realtime_ticks(self) -> None:
-        period = self.period_ns
-        start = time.monotonic_ns()
+    def _on_fault(self, msg: String) -> None:
+        """The controller tripped (following error): latch torque off and end the run."""
         with self._lock:
-            self._publish_state()
-        k = 1
-        while self._running and rclpy.ok(context=self.context):
-            deadline = start + k * period
-            behind = time.monotonic_ns() - deadline
-            if behind > _MAX_BEHIND_NS:
-                # Far behind (the host stalled us): re-anchor the wall schedule instead of
-                # running a burst of back-to-back ticks. Sim time stays exactly k dt.
-                self.overruns += 1
-                start += behind
-                deadline += behind
-            # Sleep (releasing the GIL, so the executor thread can take commands) until just
-            # before the deadline, then yield in short slices: a pure busy-wait would hold the
-            # GIL for the interpreter's 5 ms switch interval and starve every other thread.
-            now = time.monotonic_ns()
-            if deadline - now > _SLEEP_MARGIN_NS:
-                time.sleep((deadline - now - _SLEEP_MARGIN_NS) / 1e9)
-            while (now := time.monotonic_ns()) < deadline:
-                time.sleep(0)
-            self._take_pending_commands()
-            lateness = now - deadline
-            self._stats.tick(now, lateness)
-            if lateness > period:
-                self.late_ticks += 1
-            with self._lock:
-                if self.gate.newest_step != self.sim.step_index:
-                    self.missed_commands += 1
-                if self.watchdog.check(now):
-                    self.get_logger().warning(
-                        'watchdog: no valid command, torque off' if self.watchdog.torque_off
-                        else 'watchdog: commands resumed, torque on')
-                self.sim.step(self._voltage, enabled=not self.watchdog.torque_off)
-                self._publish_state()
-                done = self._done()
-            if done:
-                self._finish()
-                break
-            k += 1
-
-    def _take_pending_commands(self) -> None:
-        """Take queued commands directly, without waiting for the executor to dispatch them.
-
-        The executor may take the same subscription concurrently; both paths end in
-        :meth:`_on_command` under the lock, and rcl hands each message to exactly one taker.
-        """
-        for msg, _ in take_all(self._cmd_sub):
-            self._on_command(msg)
+            if self.fault is not None:
+                return
+            self.fault = msg.data or 'fault'
+            self._voltage = 0.0
+        self._finish(f'drive fault: {self.fault}; torque off', EXIT_FAULT)
 
     # -- services and parameters ---------------------------------------------------------------
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """Back to sample 0 with every counter and timing figure started over, so that a run
+        started by a reset (dz-run in realtime) reports its own figures, as its bag does."""
         with self._lock:
             self.sim.reset()
-            self.gate.reset()
+            self.gate = CommandGate(self.actuated_name, self.period_ns)
+            self.watchdog.reset()
+            self.late_ticks = self.missed_commands = self.overruns = 0
+            self._stats = TimingStats()
+            self._window = Window()
+            self._publish_wall_ns.clear()
             self._voltage = 0.0
-            if self.lockstep and self._started:
+            self._epoch = True
+            self.resets += 1
+            if self._started or not self.lockstep:
                 self._waiting_since_ns = time.monotonic_ns()
                 self._publish_state()
         response.success = True
@@ -350,32 +348,67 @@ class PlantNode(SchemaNode):
             self._values = values
         return SetParametersResult(successful=True)
 
-    def _publish_diagnostics(self, final: bool = False) -> None:
+    def _level(self, window: tuple[float | None, float | None]) -> tuple[int, str]:
+        """The diagnostics level by the documented rules (README, "Diagnostics")."""
+        on_time, p99 = window
+        if self.error is not None:
+            return DiagnosticStatus.ERROR, self.error
+        if not self.lockstep and self.watchdog.torque_off and self._stats.ticks:
+            return DiagnosticStatus.ERROR, 'torque off: no fresh command'
+        if on_time is not None and on_time < Window.MIN_ON_TIME:
+            return DiagnosticStatus.WARN, (f'on-time ratio {on_time:.3f} < '
+                                           f'{Window.MIN_ON_TIME} over the last second')
+        if p99 is not None and p99 > self.period_ns / 1e3:
+            return DiagnosticStatus.WARN, (f'command latency p99 {p99:.0f} us > one period '
+                                           'over the last second')
+        if self.placement:
+            return DiagnosticStatus.WARN, 'realtime placement refused: ' + '; '.join(
+                self.placement)
+        return DiagnosticStatus.OK, 'running'
+
+    def figures(self) -> dict[str, Any]:
+        """The run's figures since the start or the last reset (numbers, ``None`` = none yet).
+
+        ``on_time_ratio``: ticks with a fresh answer to the previous state / ticks;
+        ``latency_*``: state publish to the fresh answer taken (us); ``jitter_*``: tick
+        lateness (us); ``latency_capped``: p99 at the histogram's 100 ms cap.
+        """
         stats = self._stats
         jit = stats.jitter.summary_us()
         lat = stats.latency.summary_us()
-        rate = stats.rate_hz()
+
+        def num(x: float) -> float | None:
+            return None if math.isnan(x) else round(x, 3)
+
+        ticks = stats.ticks
+        return {
+            'clock_mode': self.config.clock_mode, 'step': self.sim.step_index,
+            'sim_time_s': round(self.sim.t, 6), 'rate_hz': num(stats.rate_hz()), 'ticks': ticks,
+            'on_time_ratio': (1.0 - self.missed_commands / ticks) if ticks else None,
+            'jitter_p50_us': num(jit[0]), 'jitter_p99_us': num(jit[1]),
+            'jitter_max_us': num(jit[2]), 'latency_p50_us': num(lat[0]),
+            'latency_p99_us': num(lat[1]),
+            'latency_capped': bool(lat[1] == lat[1] and lat[1] >= stats.latency.BINS - 1),
+            'late_ticks': self.late_ticks, 'missed_commands': self.missed_commands,
+            'rejected_commands': self.gate.rejected, 'stale_commands': self.gate.stale,
+            'overruns': self.overruns, 'torque_off_events': self.watchdog.events,
+            'watchdog': 'torque_off' if self.watchdog.torque_off else 'ok',
+            'fault': self.fault, 'rotor_locked': self.sim.locked, 'resets': self.resets,
+            'placement': None if self.placement is None else ('; '.join(self.placement) or 'ok'),
+        }
+
+    def _publish_diagnostics(self, final: bool = False) -> None:
+        window = self._window.roll() if not final else (None, None)
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: servo drive'
-        status.hardware_id = self.sim.model.name
-        if self.error is not None:
-            status.level, status.message = DiagnosticStatus.ERROR, self.error
-        elif self.watchdog.torque_off:
-            status.level, status.message = DiagnosticStatus.WARN, 'torque off: command timeout'
-        else:
-            status.level, status.message = DiagnosticStatus.OK, 'running'
-        values = {
-            'clock_mode': self.config.clock_mode, 'step': self.sim.step_index,
-            'sim_time_s': f'{self.sim.t:.6f}', 'rate_hz': f'{rate:.2f}', 'ticks': stats.ticks,
-            'jitter_p50_us': f'{jit[0]:.1f}', 'jitter_p99_us': f'{jit[1]:.1f}',
-            'jitter_max_us': f'{jit[2]:.1f}', 'latency_p50_us': f'{lat[0]:.1f}',
-            'latency_p99_us': f'{lat[1]:.1f}', 'late_ticks': self.late_ticks,
-            'missed_commands': self.missed_commands, 'rejected_commands': self.gate.rejected,
-            'stale_commands': self.gate.stale, 'overruns': self.overruns,
-            'watchdog': 'torque_off' if self.watchdog.torque_off else 'ok',
-            'rotor_locked': self.sim.locked, 'final': final,
-        }
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        status.hardware_id = f'{self.get_namespace().rstrip("/")}/{self.get_name()}:{self.sim.model.name}'
+        status.level, status.message = self._level(window)
+        values = self.figures()
+        values['window_on_time_ratio'], values['window_latency_p99_us'] = window
+        values['final'] = final
+        # Numbers as numbers, and an absent key rather than "nan" or "None".
+        status.values = [KeyValue(key=k, value=str(v).lower() if isinstance(v, bool) else str(v))
+                         for k, v in values.items() if v is not None]
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [status]
@@ -407,8 +440,12 @@ class PlantNode(SchemaNode):
 def main(args: list[str] | None = None) -> int:
     """Executable ``plant`` / ``dz-plant``: run the plant node until shutdown or ``duration_s``.
 
+    In realtime it places itself for the loop (pinned CPU, ``SCHED_FIFO``, CPU kept awake;
+    :mod:`dz_plant.rt`) and says in its log and diagnostics what the host refused.
+
     Returns:
-        0 on success, 1 on a run-time error (lockstep timeout), 2 on invalid parameters.
+        0 on success, 1 on a run-time error (lockstep timeout), 2 on invalid parameters,
+        4 on a drive fault (``drive/fault``).
     """
     rclpy.init(args=args)
     try:
@@ -416,9 +453,25 @@ def main(args: list[str] | None = None) -> int:
     except ParameterError as err:
         rclpy.try_shutdown()
         return report_error('plant', err)
-    if node.config.clock_mode == 'realtime' and node.config.realtime_priority > 0:
-        why = set_realtime_priority(node.config.realtime_priority)
-        node.get_logger().info(why or f'SCHED_FIFO priority {node.config.realtime_priority}')
+    keep_awake = None
+    if not node.lockstep:
+        if node._values['keep_awake']:
+            keep_awake = KeepAwake()
+        again: list[Any] = []
+
+        def place_again() -> None:
+            # Twice more, 0.5 s apart: discovery of the controller creates DDS threads after
+            # the first placement.
+            node.place_threads(keep_awake)
+            if len(again) >= 3:
+                again[0].cancel()
+            again.append(None)
+
+        def on_tick_thread() -> None:
+            node.place_threads(keep_awake)
+            again.append(node.create_timer(0.5, place_again))
+
+        node.on_tick_thread = on_tick_thread
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
@@ -430,11 +483,18 @@ def main(args: list[str] | None = None) -> int:
         # kill the process half way (it exited -2 instead of 0 when stopped right after
         # finishing).
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        error = node.error
+        code = node.exit_code if node.error else EXIT_OK
+        if not node.finished.done():
+            try:
+                node._finish()  # stopped from outside: the final diagnostics still go out
+            except Exception:  # noqa: BLE001 - the context is already shut down (Ctrl-C)
+                pass
         node.flush(timeout_s=0.5)
         node.destroy_node()
+        if keep_awake is not None:
+            keep_awake.close()
         rclpy.try_shutdown()
-    return 1 if error else 0
+    return code
 
 
 if __name__ == '__main__':

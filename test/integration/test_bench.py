@@ -9,7 +9,9 @@ from dz_control.tools.bench import main
 
 REQUIRED = {
     'realtime': ('rate_hz', 'jitter_p50_us', 'jitter_p99_us', 'jitter_max_us', 'latency_p50_us',
-                 'latency_p99_us', 'on_time_ratio', 'late_ticks', 'cpu_percent'),
+                 'latency_p99_us', 'on_time_ratio', 'late_ticks', 'cpu_percent', 'missed',
+                 'stale', 'skipped_states', 'torque_off_events', 'rmse_ratio_to_lockstep',
+                 'under_cpu_hog', 'platform_baseline', 'outcomes', 'bag_consistent'),
     'lockstep': ('steps_per_s', 'realtime_factor', 'deterministic',
                  'plant_with_trivial_responder_steps_per_s'),
     'offline': ('single_run_realtime_factor', 'per_sample_us', 'batch_run_seconds_per_s',
@@ -34,6 +36,13 @@ def test_dz_bench_writes_every_figure(tmp_path):
         for key in keys:
             assert key in figures[section], f'{section}.{key}'
     assert figures['lockstep']['deterministic'] is True
+    rt = figures['realtime']
+    assert set(rt['cpu_percent']) >= {'plant', 'controller', 'plant_plus_controller'}
+    # Beside a CPU hog a run holds or faults with its code; it never diverges silently.
+    for run in rt['under_cpu_hog']:
+        assert run['outcome'] in ('held', 'not_held', 'fault'), run
+        if run['outcome'] != 'fault':
+            assert run['bag_consistent'], run
     assert set(figures['offline']['batch_by_n']) == {'1', '100', '1000'}
     for key in ('single_run_realtime_factor', 'per_sample_us', 'batch_run_seconds_per_s'):
         entry = figures['offline'][key]

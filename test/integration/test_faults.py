@@ -34,7 +34,7 @@ from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_control.ros.compose import write_params_file
 from dz_control.scenario import load_scenario
 from dz_plant.ros.plant_node import PlantNode
-from dz_plant.ros.qos import STATE_QOS
+from dz_plant.ros.qos import REALTIME_QOS, STATE_QOS
 from dz_plant.ros.qos import ns_to_stamp, stamp_to_ns
 
 from .conftest import spin_until
@@ -57,8 +57,8 @@ def env() -> dict[str, str]:
 #: process (the recorder lost over half the states in a test run) and other engineers' tests.
 #: ``DZ_FAULTS_DEPLOYED=1`` runs the tests with the file's settings instead.
 COURTEOUS = ({} if os.environ.get('DZ_FAULTS_DEPLOYED') == '1' else
-             {'plant': {'realtime_priority': 0},
-              'controller': {'realtime_priority': 0, 'busy_poll_s': 0.0}})
+             {'plant': {'realtime_priority': 0, 'cpu': -2},
+              'controller': {'realtime_priority': 0, 'busy_poll_s': 0.0, 'cpu': -2}})
 
 
 def courteous_sets() -> list[str]:
@@ -74,7 +74,8 @@ def write_params(path: Path, *, duration_s: float = 0.0, clock_mode: str = 'real
     sections = load_scenario('pmsm')
     sections['plant'].update(clock_mode=clock_mode, duration_s=duration_s,
                              **COURTEOUS.get('plant', {}), **(plant or {}))
-    sections['controller'].update(**COURTEOUS.get('controller', {}), **(controller or {}))
+    sections['controller'].update(clock_mode=clock_mode, **COURTEOUS.get('controller', {}),
+                                  **(controller or {}))
     write_params_file(path, sections)
     return path
 
@@ -194,7 +195,7 @@ class Probe:
         self.spin_until(lambda: False, seconds)
 
     def final_plant(self) -> dict[str, str] | None:
-        finals = [d for d in self.plant if d.get('final') == 'True']
+        finals = [d for d in self.plant if d.get('final') == 'true']
         return finals[-1] if finals else None
 
     def destroy(self) -> None:
@@ -242,8 +243,10 @@ def test_controller_killed_watchdog_recorder_gap_and_restart(context, tmp_path):
     """SIGKILL the controller: torque off within command_timeout_s, diagnostics say so, the
     recorder keeps the states, a new controller resumes control, the bag shows the gap."""
     timeout_s = 0.05
+    # No following-error fault: the subject is the killed controller and the watchdog.
     params = write_params(tmp_path / 'p.yaml', plant={'command_timeout_s': timeout_s,
-                                                      'min_subscribers': 2})
+                                                      'min_subscribers': 2},
+                          controller={'following_error_limit': 0.0})
     probe = Probe(context, analysis=False)
     rec = recorder_proc(tmp_path)
     plant = Proc('dz_plant.ros.plant_node', tmp_path / 'plant.log', params)
@@ -261,7 +264,7 @@ def test_controller_killed_watchdog_recorder_gap_and_restart(context, tmp_path):
         # Diagnostics (1 Hz) report the torque-off and name the cause.
         assert probe.spin_until(lambda: probe.plant[-1]['watchdog'] == 'torque_off', 5.0)
         off = probe.plant[-1]
-        assert off['_message'] == 'torque off: command timeout' and off['_level'] == '1'
+        assert off['_message'] == 'torque off: no fresh command' and off['_level'] == '2'
         probe.spin_for(1.0)  # the gap
         restart_ns = time.time_ns()
         ctrl2 = Proc('dz_control.ros.controller_node', tmp_path / 'ctrl2.log', params)
@@ -352,6 +355,7 @@ def test_plant_killed_dz_run_fails_cleanly_bag_complete_to_the_kill(context, tmp
     out = tmp_path / 'bag'
     run = subprocess.Popen([sys.executable, '-m', 'dz_control.tools.run', 'pmsm', '--clock-mode',
                             'realtime', '--duration', '60', '--out', str(out),
+                            '--set', 'controller.following_error_limit=0',
                             *courteous_sets()],
                            env=env(), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True)
@@ -516,7 +520,9 @@ def test_fault_injector_does_and_counts_what_it_is_told(context):
 def _faulty_loop(tmp_path: Path, context: Any, faults: dict[str, Any], duration_s: float,
                  tag: str = '') -> dict[str, Any]:
     """Realtime plant + controller (remapped) + injector as three processes; figures."""
-    params = write_params(tmp_path / f'p{tag}.yaml', duration_s=duration_s)
+    # No following-error fault here: this measures how tracking degrades under message faults.
+    params = write_params(tmp_path / f'p{tag}.yaml', duration_s=duration_s,
+                          controller={'following_error_limit': 0.0})
     args: list[str] = []
     for key, value in faults.items():
         args += ['-p', f'{key}:={value}']
@@ -731,7 +737,8 @@ def test_realtime_plant_counts_duplicates_and_ignores_future_stamps(context, tmp
             state['dups'] += 1
         state['efforts'].append(msg.effort[0])
 
-    node.create_subscription(JointState, 'joint_states', on_state, STATE_QOS)
+    # A realtime commander reads the newest state (an oldest-first backlog answers too late).
+    node.create_subscription(JointState, 'joint_states', on_state, REALTIME_QOS)
     probe = Probe(context, extra_nodes=(node,))
     plant = Proc('dz_plant.ros.plant_node', tmp_path / 'plant.log', params)
     try:

@@ -21,7 +21,7 @@ from std_srvs.srv import SetBool
 from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_plant.errors import ParameterError
 from dz_plant.ros.plant_node import PlantNode
-from dz_plant.ros.qos import STATE_QOS
+from dz_plant.ros.qos import REALTIME_QOS, STATE_QOS
 
 from .conftest import spin_until
 
@@ -31,7 +31,8 @@ ROOT = Path(__file__).resolve().parents[2]
 class Responder:
     """A test commander: answers every state with a voltage ``volts(stamp_ns)``."""
 
-    def __init__(self, context, volts=lambda ns: 0.2, name='motor', answer=True) -> None:
+    def __init__(self, context, volts=lambda ns: 0.2, name='motor', answer=True,
+                 qos=STATE_QOS) -> None:
         self.node = Node('responder', context=context)
         self.pub = self.node.create_publisher(JointState, 'drive/command', STATE_QOS)
         self.states: list[JointState] = []
@@ -39,7 +40,7 @@ class Responder:
         self.volts = volts
         self.name = name
         self.answer = answer
-        self.node.create_subscription(JointState, 'joint_states', self._cb, STATE_QOS)
+        self.node.create_subscription(JointState, 'joint_states', self._cb, qos)
 
     def _cb(self, msg: JointState) -> None:
         self.arrivals.append(time.monotonic_ns())
@@ -180,7 +181,9 @@ def test_realtime_rate_about_2khz(context):
 def test_watchdog_torque_off_and_resume(context):
     """No command for command_timeout_s: torque off (diagnostics say so); commands resume it."""
     proc = _plant_process('command_timeout_s:=0.05')
-    responder = Responder(context, volts=lambda ns: 0.5)
+    # A realtime commander takes the newest state only: working through a reliable backlog
+    # oldest first, its answers would be stale (older than max_command_age) and never applied.
+    responder = Responder(context, volts=lambda ns: 0.5, qos=REALTIME_QOS)
     watchdog: list[str] = []
 
     def on_diag(msg: DiagnosticArray) -> None:

@@ -38,7 +38,8 @@ from dz_control.bag import BagWriter
 from dz_control.errors import report_error
 from dz_control.fileio import check_writable, write_json_atomic
 from dz_control.ros.compose import run_scenario
-from dz_control.ros.probes import lockstep_trivial_once, realtime_once, recording_once
+from dz_control.ros.probes import (REALTIME_FIGURES, lockstep_trivial_once, realtime_once,
+                                   recording_once)
 from dz_control.scenario import apply_overrides, load_scenario
 from dz_control.distributed import bench_dask
 from dz_control.tools.bench.offline import (bench_batch, bench_per_sample,
@@ -108,23 +109,44 @@ def platform_lateness(seconds: float = 4.0, priority: int = 0,
     return result
 
 
-def bench_realtime(duration_s: float = 30.0, repeats: int = 3) -> dict[str, Any]:
-    """Realtime figures (see the module docstring), median and spread over ``repeats``."""
-    baseline, busy = [], []
+def bench_realtime(duration_s: float = 30.0, repeats: int = 3,
+                   hog_repeats: int = 1) -> dict[str, Any]:
+    """Realtime figures through dz-run's composition, recorded, as a user runs it (see the
+    module docstring): medians and spread over ``repeats``, the platform baselines measured in
+    the same run, the RMSE beside the lockstep RMSE of the same scenario, and ``hog_repeats``
+    runs beside a one-core CPU hog, which must hold or fault, never diverge."""
+    baseline, busy, runs, hogged = [], [], [], []
+    lockstep = run_scenario('pmsm', _pmsm_c4(duration_s, 'lockstep')).summary['tracking_rmse']
     with tempfile.TemporaryDirectory(prefix='dz-bench-') as tmp:
-        runs = []
         for _ in range(repeats):
             baseline.append(platform_lateness())
             busy.append(platform_lateness(busy=True))
             runs.append(realtime_once(_pmsm_c4(duration_s, 'realtime'), Path(tmp)))
-    out = _collect(runs)
+        for _ in range(hog_repeats):
+            hogged.append(realtime_once(_pmsm_c4(duration_s, 'realtime'), Path(tmp), hog=True))
+    done = [r for r in runs if 'on_time_ratio' in r]
+    out: dict[str, Any] = {k: spread([r[k] for r in done if r[k] is not None])
+                           for k in REALTIME_FIGURES} if done else {}
+    if done:
+        out['tracking_rmse'] = spread([r['tracking_rmse'] for r in done])
+        out['rmse_ratio_to_lockstep'] = spread([r['tracking_rmse'] / lockstep for r in done])
+        out['cpu_percent'] = {n: spread([r['cpu_percent'][n] for r in done
+                                         if r['cpu_percent'].get(n) is not None])
+                              for n in ('plant', 'controller', 'run')}
+        out['cpu_percent']['plant_plus_controller'] = spread(
+            [r['cpu_percent']['plant'] + r['cpu_percent']['controller'] for r in done])
+        out['rss_growth_mb'] = {n: spread([r['rss_growth_mb'][n] for r in done
+                                           if r['rss_growth_mb'].get(n) is not None] or [0.0])
+                                for n in ('plant', 'controller')}
+    out['lockstep_tracking_rmse'] = lockstep
+    out['outcomes'] = [r['outcome'] for r in runs]
+    out['bag_consistent'] = [r.get('bag_consistent') for r in runs]
+    out['under_cpu_hog'] = [{k: r.get(k) for k in ('outcome', 'fault', 'on_time_ratio',
+                                                   'tracking_rmse', 'bag_consistent',
+                                                   'bag_counts', 'missed', 'torque_off_events')
+                             if k in r} for r in hogged]
     out['platform_baseline'] = _collect(baseline)
     out['platform_baseline_busy_wait'] = _collect(busy)
-    cpu = {n: out.pop(f'cpu_percent_{n}') for n in ('plant', 'controller')}
-    out['cpu_percent'] = cpu
-    rss = {n: out.pop(f'rss_growth_mb_{n}') for n in ('plant', 'controller')
-           if f'rss_growth_mb_{n}' in out}
-    out['rss_growth_mb'] = rss
     out['duration_s'] = duration_s
     return out
 
@@ -221,6 +243,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--force', action='store_true', help='replace an existing --json file')
     p.add_argument('--repeats', type=int, default=3, help='runs per figure (median reported)')
     p.add_argument('--realtime-s', type=float, default=30.0, help='wall seconds per realtime run')
+    p.add_argument('--hog-repeats', type=int, default=1,
+                   help='realtime runs beside a one-core CPU hog (hold or fault, never diverge)')
     p.add_argument('--lockstep-s', type=float, default=10.0, help='sim seconds per lockstep run')
     p.add_argument('--only', action='append',
                    choices=('realtime', 'lockstep', 'offline', 'recording'),
@@ -244,8 +268,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             t = time.monotonic()
             print(f'[dz-bench] {name} ...', file=sys.stderr, flush=True)
             if name == 'realtime':
-                results['realtime'] = bench_realtime(args.realtime_s, args.repeats)
-                results['memory'] = {'rss_growth_mb': results['realtime'].pop('rss_growth_mb'),
+                results['realtime'] = bench_realtime(args.realtime_s, args.repeats,
+                                                     args.hog_repeats)
+                results['memory'] = {'rss_growth_mb': results['realtime'].pop('rss_growth_mb', {}),
                                      'over_s': args.realtime_s,
                                      'note': 'growth between 20% and the end of each realtime run; '
                                              'the 10-minute figure is `make soak`'}

@@ -1,0 +1,122 @@
+"""The ``realtime`` object of a run's summary, and the verdict whether the run held.
+
+Built from the final diagnostics of the plant and of the controller (their key-value strings)
+and the CPU time of each process, without ROS, so that it can be tested on its own.
+
+A realtime run **held** when the drive did not fault, torque never went off after the start,
+and the on-time ratio (ticks with a fresh answer to the previous state / ticks) is at least
+``min_on_time_ratio`` (default 0.95: the level at which diagnostics go to WARN). A run that did
+not hold is reported first in the summary and ends with its own exit code
+(:data:`dz_plant.errors.EXIT_NOT_HELD`, or :data:`~dz_plant.errors.EXIT_FAULT` on a fault).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+__all__ = ['MIN_ON_TIME_RATIO', 'REALTIME_KEYS', 'format_realtime', 'realtime_summary']
+
+#: Default ``run.min_on_time_ratio``: the diagnostics' WARN threshold.
+MIN_ON_TIME_RATIO = 0.95
+
+#: Keys of the ``realtime`` object, in order (besides ``held``, ``failures``, ``reasons``).
+REALTIME_KEYS = ('on_time_ratio', 'latency_p50_us', 'latency_p99_us', 'jitter_p50_us',
+                 'jitter_p99_us', 'jitter_max_us',
+                 'rate_hz', 'ticks', 'missed', 'stale', 'rejected', 'skipped_states',
+                 'torque_off_events', 'late_ticks', 'overruns', 'cpu_percent', 'placement')
+
+_PLANT_KEYS = {'on_time_ratio': 'on_time_ratio', 'latency_p50_us': 'latency_p50_us',
+               'latency_p99_us': 'latency_p99_us', 'jitter_p50_us': 'jitter_p50_us',
+               'jitter_p99_us': 'jitter_p99_us', 'jitter_max_us': 'jitter_max_us',
+               'rate_hz': 'rate_hz', 'ticks': 'ticks', 'missed': 'missed_commands',
+               'stale': 'stale_commands', 'rejected': 'rejected_commands',
+               'torque_off_events': 'torque_off_events', 'late_ticks': 'late_ticks',
+               'overruns': 'overruns'}
+
+
+def _number(text: str | None) -> float | int | None:
+    if text is None:
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        try:
+            value = float(text)
+        except ValueError:
+            return None
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def realtime_summary(plant: Mapping[str, str], controller: Mapping[str, str],
+                     cpu_percent: Mapping[str, float | None],
+                     min_on_time_ratio: float = MIN_ON_TIME_RATIO) -> dict[str, Any]:
+    """The summary's ``realtime`` object.
+
+    Args:
+        plant: The plant's final diagnostics (key -> value strings); empty when none arrived.
+        controller: The controller's final diagnostics (empty when none arrived).
+        cpu_percent: CPU time / wall time of each process over the run (%), by name.
+        min_on_time_ratio: The on-time ratio a run must reach to hold.
+
+    Returns:
+        The :data:`REALTIME_KEYS` (a figure that could not be measured is ``None`` and its
+        reason is under ``reasons``), ``held`` (bool) and ``failures`` (sentences, empty when
+        the run held). Counters are never negative.
+    """
+    out: dict[str, Any] = {}
+    reasons: dict[str, str] = {}
+    for key, diag_key in _PLANT_KEYS.items():
+        out[key] = _number(plant.get(diag_key))
+        if out[key] is None:
+            reasons[key] = ('the plant sent no final diagnostics' if not plant
+                            else f'the plant reported no {diag_key}')
+    out['skipped_states'] = _number(controller.get('skipped_states'))
+    if out['skipped_states'] is None:
+        reasons['skipped_states'] = 'the controller sent no final diagnostics'
+    out['cpu_percent'] = {k: (None if v is None else round(float(v), 1))
+                          for k, v in cpu_percent.items()}
+    out['placement'] = {'plant': plant.get('placement'),
+                        'controller': controller.get('placement')}
+    for key in ('missed', 'stale', 'rejected', 'skipped_states', 'torque_off_events',
+                'late_ticks', 'overruns'):
+        if out[key] is not None and out[key] < 0:
+            raise ValueError(f'{key} is negative ({out[key]}): a counter bug')
+    failures = []
+    if plant.get('fault'):
+        failures.append(f'drive fault: {plant["fault"]}')
+    on_time = out['on_time_ratio']
+    if on_time is None:
+        failures.append('no on-time ratio: ' + reasons['on_time_ratio'])
+    elif on_time < min_on_time_ratio:
+        failures.append(f'on-time ratio {on_time:.4f} < {min_on_time_ratio} '
+                        f'({out["missed"]} of {out["ticks"]} ticks without a fresh answer)')
+    if out['torque_off_events']:
+        failures.append(f'torque went off {out["torque_off_events"]} time(s) '
+                        '(no fresh command for command_timeout_s)')
+    out['held'] = not failures
+    out['failures'] = failures
+    if reasons:
+        out['reasons'] = reasons
+    return out
+
+
+def format_realtime(rt: Mapping[str, Any]) -> list[str]:
+    """The first lines of a realtime run's summary: whether it held, and the figures."""
+    def f(key: str, fmt: str) -> str:
+        value = rt.get(key)
+        return 'n/a' if value is None else format(value, fmt)
+
+    head = ('REALTIME HELD' if rt.get('held') else
+            'REALTIME NOT HELD: ' + '; '.join(rt.get('failures', [])))
+    cpu = ', '.join(f'{k} {"n/a" if v is None else f"{v:.0f}%"}'
+                    for k, v in rt.get('cpu_percent', {}).items())
+    return [head,
+            (f'  on-time {f("on_time_ratio", ".4f")}, latency p50/p99 '
+            f'{f("latency_p50_us", ".0f")}/{f("latency_p99_us", ".0f")} us, jitter p99 '
+            f'{f("jitter_p99_us", ".0f")} us, rate {f("rate_hz", ".1f")} Hz'),
+            (f'  missed {f("missed", "d")}, stale {f("stale", "d")}, skipped states '
+            f'{f("skipped_states", "d")}, torque-off events {f("torque_off_events", "d")}; '
+            f'CPU {cpu}')]

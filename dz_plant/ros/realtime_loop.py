@@ -1,0 +1,180 @@
+"""The plant's realtime tick loop (a mixin of :class:`~dz_plant.ros.plant_node.PlantNode`).
+
+The loop of the measured design (:mod:`dz_plant.rt`; figures in docs/RELIABILITY.md): after
+publishing state ``k`` the tick thread blocks in an rcl wait set for the answer (on the shared
+CPU it is usually queued before ``publish()`` returns, the controller and both processes' DDS
+threads being above the tick thread), sleeps to ``spin_margin_us`` before the next deadline
+and spins to it, applies the newest *fresh* command (:class:`~dz_plant.drive.CommandGate`) and
+publishes state ``k + 1``. Commands are taken as raw CDR, newest only.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+from dz_plant.errors import CommandError
+from dz_plant.ros.cdr import JointStateLayout
+from dz_plant.ros.qos import stamp_to_ns
+from dz_plant.ros.take import take_all
+from dz_plant.rt import KeepAwake, apply_placement
+
+__all__ = ['RealtimeLoop']
+
+#: Re-anchor the realtime schedule when a tick is this late (ns), rather than catching up.
+_MAX_BEHIND_NS = 20_000_000
+
+
+class RealtimeLoop:
+    """The realtime half of the plant node; it uses the node's simulator, gate, watchdog,
+    statistics and publishers (see :class:`~dz_plant.ros.plant_node.PlantNode`)."""
+
+    def _realtime_start(self) -> None:
+        if self.config.wait_for_commander and not self._commander_connected():
+            return
+        self._start_timer.cancel()
+        if self._thread is None:
+            self._running = True
+            self._thread = threading.Thread(target=self._realtime_loop, name='plant-rt',
+                                            daemon=True)
+            self._thread.start()
+            if self.on_tick_thread is not None:
+                self.on_tick_thread()
+
+    def place_threads(self, keep_awake: KeepAwake | None = None) -> list[str]:
+        """Executable only: pin every thread to ``cpu`` and give the tick thread and the
+        others their ``SCHED_FIFO`` priorities (see :mod:`dz_plant.rt`). Called again once
+        the controller matched, for the DDS threads created by discovery.
+
+        Returns:
+            What the host refused (also logged once, and shown in diagnostics).
+        """
+        if self._thread is None or self._thread.native_id is None:
+            return []
+        v = self._values
+        notes = apply_placement([self._thread.native_id], int(v['realtime_priority']),
+                                int(v['dds_priority']), int(v['cpu']))
+        if keep_awake is not None and keep_awake.refused:
+            notes.append(keep_awake.refused)
+        if notes and notes != self.placement:
+            self.get_logger().warning('realtime placement refused, running anyway: '
+                                      + '; '.join(notes))
+        self.placement = notes
+        return notes
+
+    def _realtime_loop(self) -> None:
+        try:
+            self._realtime_ticks()
+        except Exception as err:  # noqa: BLE001 - reported, never a silent thread death
+            if self._running and rclpy.ok(context=self.context):
+                self._finish(f'realtime loop failed: {type(err).__name__}: {err}')
+            # else: the context was shut down under us (Ctrl-C before destroy_node): quiet exit
+
+    def _realtime_ticks(self) -> None:
+        period = self.period_ns
+        waitset = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
+        start = time.monotonic_ns()
+        with self._lock:
+            self._publish_state()
+        k = 1
+        while self._running and rclpy.ok(context=self.context):
+            deadline = start + k * period
+            # Block for the answer to the state just published (on a shared CPU it is usually
+            # already queued when publish() returns), then sleep to just before the deadline
+            # and spin to it: sleep overshoot is the latency tail (p99 70-168 us measured).
+            self._await_answer(waitset, deadline - self._margin_ns)
+            now = time.monotonic_ns()
+            behind = now - deadline
+            if behind > _MAX_BEHIND_NS:
+                # Far behind (the host stalled us): re-anchor the wall schedule instead of
+                # running a burst of back-to-back ticks. Sim time stays exactly k dt.
+                self.overruns += 1
+                start += behind
+                deadline += behind
+            if deadline - now > self._margin_ns:
+                time.sleep((deadline - now - self._margin_ns) / 1e9)
+            while (now := time.monotonic_ns()) < deadline:
+                time.sleep(0)  # sched_yield: releases the GIL for the executor thread
+            self._take_commands()
+            lateness = now - deadline
+            self._stats.tick(now, lateness)
+            if lateness > period:
+                self.late_ticks += 1
+            with self._lock:
+                current = self.sim.step_index
+                missed = self.gate.newest_step != current
+                self.missed_commands += missed
+                self._window.tick(missed)
+                if self.watchdog.check(now):
+                    self.get_logger().warning(
+                        'watchdog: no fresh command, torque off' if self.watchdog.torque_off
+                        else 'watchdog: fresh commands, torque on')
+                fresh = self.gate.fresh(current, self.max_command_age)
+                enabled = not self.watchdog.torque_off and self.fault is None
+                self.sim.step(self._voltage if fresh else 0.0, enabled=enabled)
+                self._publish_state()
+                done = self._done()
+            if done:
+                self._finish()
+                break
+            k += 1
+
+    def _await_answer(self, waitset: Any, until_ns: int) -> None:
+        """Take commands until the answer to the current state is in, or ``until_ns``."""
+        sub = self._cmd_sub
+        while True:
+            self._take_commands()
+            if self.gate.newest_step == self.sim.step_index or not self._running:
+                return
+            remaining = until_ns - time.monotonic_ns()
+            if remaining <= 0:
+                return
+            try:
+                with self.context.handle, sub.handle:
+                    waitset.clear_entities()
+                    waitset.add_subscription(sub.handle)
+                    waitset.wait(remaining)
+            except Exception:  # noqa: BLE001 - destroyed at shutdown
+                return
+
+    def _take_commands(self) -> None:
+        """Take the queued commands (raw CDR) and keep the newest fresh one."""
+        for data, info in take_all(self._cmd_sub):
+            self._on_raw_command(data, info.get('received_timestamp') or time.time_ns())
+
+    def _on_raw_command(self, data: bytes, received_ns: int) -> None:
+        gate = self.gate
+        layout = self._cmd_layout
+        try:
+            if layout.matches(data):
+                stamp = layout.stamp_ns(data)
+                v = gate.validate((self.actuated_name,), layout.values(data)[2])
+            else:
+                msg = JointStateLayout.decode(data)
+                stamp = stamp_to_ns(msg.header.stamp)
+                v = gate.validate(msg.name, msg.effort)
+        except CommandError as err:
+            if gate.rejected <= 5 or gate.rejected % 1000 == 0:
+                self.get_logger().warning(f'rejected command #{gate.rejected}: {err}')
+            return
+        except Exception as err:  # noqa: BLE001 - undecodable bytes: rejected, never fatal
+            gate.rejected += 1
+            if gate.rejected <= 5:
+                self.get_logger().warning(f'rejected undecodable command: {err}')
+            return
+        step = gate.step_of(stamp)
+        if step is None:
+            return
+        with self._lock:
+            if not gate.realtime_accepts(step, self.sim.step_index, self.max_command_age):
+                return
+            sent = self._publish_wall_ns.get(step)
+            if sent is not None:
+                self._stats.latency.add(received_ns - sent)
+                self._window.latencies_ns.append(received_ns - sent)
+            self._voltage = v
+            self.watchdog.feed(time.monotonic_ns())
+

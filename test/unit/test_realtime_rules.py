@@ -1,0 +1,151 @@
+"""The realtime rules without ROS: fresh commands, the watchdog, the health window, the
+summary's ``realtime`` object and its verdict, and the host placement calls."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from dz_control.realtime import REALTIME_KEYS, format_realtime, realtime_summary
+from dz_plant.drive import CommandGate, Watchdog, Window
+from dz_plant.errors import EXIT_FAULT, EXIT_NOT_HELD, DriveFault, RealtimeNotHeld, exit_code
+from dz_plant.rt import KeepAwake, apply_placement
+
+
+def test_fresh_command_rule_counts_old_answers_stale():
+    gate = CommandGate('motor', 500_000)
+    # Current step 10, max age 2: answers to states 9 and 10 are fresh, 8 is too old.
+    assert not gate.realtime_accepts(8, 10, max_age=2)
+    assert gate.stale == 1
+    assert gate.realtime_accepts(9, 10, max_age=2)
+    assert gate.realtime_accepts(10, 10, max_age=2)
+    assert not gate.realtime_accepts(10, 10, max_age=2)   # repeated
+    assert not gate.realtime_accepts(11, 10, max_age=2)   # answers a state not published
+    assert gate.stale == 3
+    assert gate.fresh(10, 2) and gate.fresh(11, 2) and not gate.fresh(12, 2)
+    strict = CommandGate('motor', 500_000)
+    assert not strict.realtime_accepts(9, 10, max_age=1)  # only the answer to the previous state
+    assert not strict.fresh(10, 1)
+
+
+def test_watchdog_starts_off_and_counts_only_real_torque_off_events():
+    dog = Watchdog(0.05)
+    assert dog.torque_off and dog.events == 0
+    dog.check(0)
+    assert dog.torque_off and dog.events == 0  # never on yet: not an event
+    dog.feed(1_000_000)
+    assert dog.check(2_000_000) and not dog.torque_off
+    assert dog.check(60_000_000) and dog.torque_off and dog.events == 1
+    dog.feed(61_000_000)
+    assert dog.check(61_500_000) and not dog.torque_off
+    dog.reset()
+    assert dog.torque_off and dog.events == 0
+
+
+def test_window_reports_on_time_and_latency_p99_then_clears():
+    w = Window()
+    assert w.roll() == (None, None)
+    for k in range(100):
+        w.tick(missed=k < 10)
+        w.latencies_ns.append(100_000 if k < 98 else 900_000)
+    on_time, p99 = w.roll()
+    assert on_time == pytest.approx(0.90)
+    assert 100.0 < p99 <= 900.0
+    assert w.roll() == (None, None)
+
+
+def _plant(**over: str) -> dict[str, str]:
+    d = {'on_time_ratio': '0.9991', 'latency_p50_us': '60.5', 'latency_p99_us': '180.5',
+         'jitter_p99_us': '40.5', 'rate_hz': '2000.01', 'ticks': '20000',
+         'missed_commands': '18', 'stale_commands': '2', 'rejected_commands': '0',
+         'torque_off_events': '0', 'late_ticks': '0', 'overruns': '0', 'placement': 'ok'}
+    d.update(over)
+    return d
+
+
+def test_realtime_summary_held_with_every_key_and_strict_json():
+    rt = realtime_summary(_plant(), {'skipped_states': '3', 'placement': 'ok'},
+                          {'plant': 31.2, 'controller': 24.9, 'run': None})
+    assert rt['held'] and rt['failures'] == []
+    assert set(REALTIME_KEYS) <= set(rt)
+    assert rt['missed'] == 18 and rt['skipped_states'] == 3 and rt['cpu_percent']['run'] is None
+    json.dumps(rt, allow_nan=False)
+    assert format_realtime(rt)[0] == 'REALTIME HELD'
+
+
+def test_realtime_summary_not_held_is_said_first_with_the_reason():
+    rt = realtime_summary(_plant(on_time_ratio='0.8', missed_commands='4000',
+                                 torque_off_events='2'), {'skipped_states': '0'}, {})
+    assert not rt['held']
+    assert any('on-time ratio 0.8000' in f for f in rt['failures'])
+    assert any('torque went off 2' in f for f in rt['failures'])
+    assert format_realtime(rt)[0].startswith('REALTIME NOT HELD: on-time ratio')
+    faulted = realtime_summary(_plant(fault='following error |e| = 1 > 0.05'), {}, {})
+    assert not faulted['held'] and faulted['failures'][0].startswith('drive fault')
+
+
+def test_missing_diagnostics_give_null_with_a_reason_never_nan_or_negative():
+    rt = realtime_summary({}, {}, {'plant': None})
+    assert rt['on_time_ratio'] is None and rt['skipped_states'] is None
+    assert 'no final diagnostics' in rt['reasons']['on_time_ratio']
+    assert not rt['held']
+    json.dumps(rt, allow_nan=False)
+    nan = realtime_summary(_plant(latency_p99_us='nan'), {'skipped_states': '0'}, {})
+    assert nan['latency_p99_us'] is None and 'latency_p99_us' in nan['reasons']
+    with pytest.raises(ValueError, match='negative'):
+        realtime_summary(_plant(missed_commands='-2'), {'skipped_states': '0'}, {})
+
+
+def test_fault_and_not_held_have_their_own_documented_exit_codes():
+    assert exit_code(DriveFault('x')) == EXIT_FAULT == 4
+    assert exit_code(RealtimeNotHeld('x')) == EXIT_NOT_HELD == 5
+
+
+def test_placement_off_is_a_no_op():
+    assert apply_placement([0], 0, 0, -2) == []
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='Linux scheduling')
+def test_placement_pins_every_thread_and_orders_priorities_or_says_why_not():
+    """In a child process: the loop thread gets its priority, every other thread the DDS
+    priority, all on one CPU; or, where the host refuses, a sentence saying so."""
+    code = textwrap.dedent('''
+        import json, os, threading
+        from dz_plant.rt import apply_placement, last_cpu
+        other = threading.Thread(target=threading.Event().wait, args=(2,), daemon=True)
+        other.start()
+        loop = threading.get_native_id()
+        notes = apply_placement([loop], 80, 84, -1)
+        out = {'notes': notes, 'cpu': last_cpu(), 'threads': {}}
+        for tid in os.listdir('/proc/self/task'):
+            tid = int(tid)
+            out['threads'][tid] = [os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority,
+                                   sorted(os.sched_getaffinity(tid)), tid == loop]
+        print(json.dumps(out))
+    ''')
+    res = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60, env=dict(os.environ))
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    if out['notes']:
+        assert all(isinstance(n, str) and n for n in out['notes'])
+        return
+    for policy, prio, cpus, is_loop in out['threads'].values():
+        assert policy == os.SCHED_FIFO
+        assert prio == (80 if is_loop else 84)
+        assert cpus == [out['cpu']]
+
+
+def test_keep_awake_holds_or_says_why():
+    k = KeepAwake()
+    try:
+        assert k.held != bool(k.refused)
+        if k.refused:
+            assert '/dev/cpu_dma_latency' in k.refused
+    finally:
+        k.close()
+    assert not k.held
