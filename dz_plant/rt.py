@@ -33,12 +33,14 @@ the process runs on unchanged (the nodes log it and put it in their diagnostics)
 """
 from __future__ import annotations
 
+import gc
 import os
 import struct
+import sys
 from collections.abc import Iterable
 from typing import BinaryIO
 
-__all__ = ['KeepAwake', 'apply_placement', 'last_cpu', 'pin_threads', 'set_realtime_priority',
+__all__ = ['KeepAwake', 'apply_placement', 'freeze_heap', 'last_cpu', 'pin_threads', 'set_realtime_priority',
            'thread_ids']
 
 
@@ -106,7 +108,7 @@ def pin_threads(cpus: set[int], tids: Iterable[int] | None = None) -> str | None
 
 
 def apply_placement(loop_tids: Iterable[int], loop_priority: int, dds_priority: int,
-                    cpu: int) -> list[str]:
+                    cpu: int, below_tids: Iterable[int] = ()) -> list[str]:
     """Place this process for the real-time loop (see the module docstring).
 
     Args:
@@ -116,6 +118,9 @@ def apply_placement(loop_tids: Iterable[int], loop_priority: int, dds_priority: 
             normal scheduling).
         dds_priority: ``SCHED_FIFO`` priority of the other threads (0 = normal scheduling).
         cpu: The CPU for every thread; ``-1`` = the last CPU, ``-2`` = no pinning.
+        below_tids: Threads that must never preempt the loop (the plant's executor thread,
+            which publishes diagnostics once a second): ``loop_priority - 1``. Above the tick,
+            that 1 Hz work made the tick late by milliseconds (jitter p99 2.6-19 ms, measured).
 
     Returns:
         What was refused, one sentence each (empty when everything applied).
@@ -127,8 +132,10 @@ def apply_placement(loop_tids: Iterable[int], loop_priority: int, dds_priority: 
         why = pin_threads({target})
         if why:
             notes.append(why)
-    others = [t for t in thread_ids() if t not in loop]
-    for tids, prio in ((others, dds_priority), (sorted(loop), loop_priority)):
+    below = set(below_tids) - loop
+    others = [t for t in thread_ids() if t not in loop and t not in below]
+    for tids, prio in ((others, dds_priority), (sorted(loop), loop_priority),
+                       (sorted(below), max(loop_priority - 1, 1))):
         if prio > 0 and loop_priority > 0:
             why = _set_fifo(tids, prio)
             if why and why not in notes:
@@ -171,3 +178,16 @@ class KeepAwake:
         if self._file is not None:
             self._file.close()
             self._file = None
+
+
+def freeze_heap() -> None:
+    """Move every object allocated so far (modules, kernels, the node) out of the cyclic
+    garbage collector's reach (``gc.freeze``), so that a full collection in the 2 kHz loop
+    walks only what the loop itself allocates: with rclpy, numba and numpy loaded, a
+    generation-2 collection of the whole heap takes milliseconds, and a loop thread under
+    SCHED_FIFO holds the shared CPU for all of it."""
+    gc.collect()
+    gc.freeze()
+    # A thread waiting for the GIL gets it only at the holder's next switch-interval check
+    # (5 ms by default): the tick thread waited that long behind the executor thread.
+    sys.setswitchinterval(1e-4)

@@ -140,7 +140,8 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
         rt_cpu = int(plant_cfg.values['cpu'])
         rt_cpu = last_cpu() if rt_cpu == -1 else rt_cpu
         plant_params.update(wait_for_reset=True, wait_for_commander=False, cpu=rt_cpu)
-        controller_params['cpu'] = rt_cpu
+        if int(controller_params.get('cpu', -1)) == -1:
+            controller_params['cpu'] = rt_cpu  # the plant's CPU, unless the user chose one
     duration = sections['run']['duration_s']
     context = Context()
     rclpy.init(context=context, args=[])

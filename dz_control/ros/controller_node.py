@@ -49,7 +49,7 @@ from dz_plant.errors import EXIT_FAULT, EXIT_OK, ParameterError, report_error
 from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.params import SchemaNode
 from dz_plant.ros.qos import FAULT_QOS, REALTIME_QOS, STATE_QOS, stamp_to_ns
-from dz_plant.rt import apply_placement
+from dz_plant.rt import apply_placement, freeze_heap
 
 __all__ = ['ANALYSIS_FIELDS', 'ControllerNode', 'analysis_names', 'main']
 
@@ -320,6 +320,8 @@ def main(args: list[str] | None = None) -> int:
     # 386 to 140 us median (measured, loaded host). Realtime: always block (the loop shares a
     # CPU with the plant under SCHED_FIFO, where polling would starve it).
     idle_after = 0.0 if node.realtime else float(node._values['busy_poll_s'])
+    if node.realtime:
+        freeze_heap()
     # Housekeeping (timers, parameter services) every 50 ms in realtime: an executor turn
     # costs about 0.5 ms here, 5% of the shared CPU at the lockstep's 10 ms.
     spinner = DirectSpinner(executor, hot_subscriptions([node], ('joint_states',)),

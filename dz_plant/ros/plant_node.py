@@ -74,7 +74,7 @@ from dz_plant.ros.qos import (
     stamp_to_ns,
 )
 from dz_plant.ros.realtime_loop import RealtimeLoop
-from dz_plant.rt import KeepAwake
+from dz_plant.rt import KeepAwake, freeze_heap
 
 __all__ = ['PlantNode', 'main']
 
@@ -472,6 +472,7 @@ def main(args: list[str] | None = None) -> int:
             again.append(node.create_timer(0.5, place_again))
 
         node.on_tick_thread = on_tick_thread
+        freeze_heap()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
