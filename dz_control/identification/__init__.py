@@ -35,19 +35,28 @@ all call these functions.
 """
 from __future__ import annotations
 
-from dz_control.identification.bagfile import read_sweep_bag
-from dz_control.identification.config import (DEFAULT_STEP_V, IdentifyConfig, identify_config,
-                                              identify_defaults)
-from dz_control.identification.fit import fit_deadzone, identify
-from dz_control.identification.frombag import BagIdentification, identify_from_bag
-from dz_control.identification.paramfile import write_parameter_file
-from dz_control.identification.record import (ReducedSweep, SweepRecord, reduce_sweep,
-                                              run_sweep_offline)
-from dz_control.identification.result import PARAMETER_NAMES, DeadZoneFit
-from dz_control.identification.schedule import SweepSchedule, design_sweep
+import importlib
+from typing import Any
 
-__all__ = ['DEFAULT_STEP_V', 'PARAMETER_NAMES', 'BagIdentification', 'DeadZoneFit',
-           'IdentifyConfig', 'ReducedSweep', 'SweepRecord', 'SweepSchedule', 'design_sweep',
-           'fit_deadzone', 'identify', 'identify_config', 'identify_defaults',
-           'identify_from_bag', 'read_sweep_bag', 'reduce_sweep', 'run_sweep_offline',
-           'write_parameter_file']
+# Names are loaded on first use (PEP 562): the fit needs scipy, 1.1 s of imports, and every
+# scenario load reads this package's parameter schema (identify.* keys); importing the fit
+# with it made a process's first closed-loop sample 2.0 s instead of under 1 s (measured,
+# dz-bench startup.node_warm_s).
+_WHERE = {
+    'read_sweep_bag': 'bagfile', 'DEFAULT_STEP_V': 'config', 'IdentifyConfig': 'config',
+    'identify_config': 'config', 'identify_defaults': 'config', 'fit_deadzone': 'fit',
+    'identify': 'fit', 'BagIdentification': 'frombag', 'identify_from_bag': 'frombag',
+    'write_parameter_file': 'paramfile', 'ReducedSweep': 'record', 'SweepRecord': 'record',
+    'reduce_sweep': 'record', 'run_sweep_offline': 'record', 'PARAMETER_NAMES': 'result',
+    'DeadZoneFit': 'result', 'SweepSchedule': 'schedule', 'design_sweep': 'schedule',
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    value = getattr(importlib.import_module(f'{__name__}.{_WHERE[name]}'), name)
+    globals()[name] = value
+    return value
