@@ -108,7 +108,7 @@ def pin_threads(cpus: set[int], tids: Iterable[int] | None = None) -> str | None
 
 
 def apply_placement(loop_tids: Iterable[int], loop_priority: int, dds_priority: int,
-                    cpu: int, below_tids: Iterable[int] = ()) -> list[str]:
+                    cpu: int) -> list[str]:
     """Place this process for the real-time loop (see the module docstring).
 
     Args:
@@ -118,9 +118,6 @@ def apply_placement(loop_tids: Iterable[int], loop_priority: int, dds_priority: 
             normal scheduling).
         dds_priority: ``SCHED_FIFO`` priority of the other threads (0 = normal scheduling).
         cpu: The CPU for every thread; ``-1`` = the last CPU, ``-2`` = no pinning.
-        below_tids: Threads that must never preempt the loop (the plant's executor thread,
-            which publishes diagnostics once a second): ``loop_priority - 1``. Above the tick,
-            that 1 Hz work made the tick late by milliseconds (jitter p99 2.6-19 ms, measured).
 
     Returns:
         What was refused, one sentence each (empty when everything applied).
@@ -132,10 +129,10 @@ def apply_placement(loop_tids: Iterable[int], loop_priority: int, dds_priority: 
         why = pin_threads({target})
         if why:
             notes.append(why)
-    below = set(below_tids) - loop
-    others = [t for t in thread_ids() if t not in loop and t not in below]
-    for tids, prio in ((others, dds_priority), (sorted(loop), loop_priority),
-                       (sorted(below), max(loop_priority - 1, 1))):
+    # The executor thread counts with the DDS threads: below the tick it starved on the shared
+    # CPU (plant/reset went unanswered in 1 of 2 bench runs, measured).
+    others = [t for t in thread_ids() if t not in loop]
+    for tids, prio in ((others, dds_priority), (sorted(loop), loop_priority)):
         if prio > 0 and loop_priority > 0:
             why = _set_fifo(tids, prio)
             if why and why not in notes:

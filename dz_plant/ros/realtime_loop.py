@@ -56,8 +56,7 @@ class RealtimeLoop:
             return []
         v = self._values
         notes = apply_placement([self._thread.native_id], int(v['realtime_priority']),
-                                int(v['dds_priority']), int(v['cpu']),
-                                below_tids=[threading.main_thread().native_id])
+                                int(v['dds_priority']), int(v['cpu']))
         if keep_awake is not None and keep_awake.refused:
             notes.append(keep_awake.refused)
         if notes and notes != self.placement:
