@@ -105,6 +105,10 @@ class ControllerNode(SchemaNode):
         self.resets = 0
         self.skipped_states = 0   # realtime: states never computed on (stamp gaps)
         self.fault: str | None = None
+        self.rejected_states = 0  # malformed or non-finite states, never computed on
+        self.internal_resets = 0  # non-finite outputs: the controller's state started over
+        self._joints = len(self.config.model.joint_names)
+        self._rejected_seen = self._resets_seen = 0  # as of the last diagnostics
         self._captured = 0        # samples in a row inside the following-error limit
         self.placement: list[str] | None = None
         self._period_ns: int | None = None   # smallest stamp step seen: the plant's period
@@ -132,13 +136,22 @@ class ControllerNode(SchemaNode):
         """One state in raw CDR (the subscription is raw): read through the stream's layout
         when it matches, else deserialized (the first state, or a stream that changed)."""
         layout = self._state_layout
+        n = self._joints
         if layout is not None and layout.matches(data):
             ns = layout.stamp_ns(data)
             position, velocity, _ = layout.values(data)
         else:
-            msg = JointStateLayout.decode(data)
+            try:
+                msg = JointStateLayout.decode(data)
+            except Exception as err:  # noqa: BLE001 - a malformed message is rejected, not fatal
+                self._reject(f'undecodable joint state: {err}')
+                return
             ns = stamp_to_ns(msg.header.stamp)
             position, velocity = tuple(msg.position), tuple(msg.velocity)
+            if len(position) < n or len(velocity) < n:
+                self._reject(f'joint state with {len(position)} positions and {len(velocity)} '
+                             f'velocities; the {self._values["model"]} model needs {n} of each')
+                return
             self._state_layout = JointStateLayout(msg.name, len(msg.position),
                                                   len(msg.velocity), len(msg.effort))
             if self.actuated_name is None:
@@ -148,6 +161,10 @@ class ControllerNode(SchemaNode):
                 index = model.actuated_joint if model else 0
                 self.actuated_name = msg.name[index] if len(msg.name) > index else ''
                 self._cmd_layout = JointStateLayout([self.actuated_name], 0, 0, 1)
+        if not all(math.isfinite(x) for x in position[:n]) or not all(
+                math.isfinite(x) for x in velocity[:n]):
+            self._reject('non-finite joint state (NaN or Inf): not computed on')
+            return
         if self._last_ns is not None:
             if ns == self._last_ns:
                 self.duplicates += 1
@@ -172,6 +189,15 @@ class ControllerNode(SchemaNode):
                                       dt_ns * 1e-9)
         if self.fault is not None and not self.realtime:
             return  # lockstep after a fault: no more answers, so the plant takes no more steps
+        if not math.isfinite(out[0]) or not math.isfinite(out[1]):
+            # A non-finite internal state (e.g. an estimate driven to overflow): start the
+            # adaptive part over from its initial values instead of poisoning the run.
+            self.law.reset()
+            self.internal_resets += 1
+            self.get_logger().warning(f'non-finite control output at t = {ns * 1e-9:.4f} s: '
+                                      f'controller state reset (#{self.internal_resets})')
+            self._cmd_pub.publish(self._cmd_layout.encode(ns, effort=(0.0,)))  # a safe answer
+            return
         self._check_following_error(out[4], ns)
         # Raw CDR from templates (dz_plant.ros.cdr): a message object cost 8-30 us per publish.
         self._cmd_pub.publish(self._cmd_layout.encode(
@@ -182,6 +208,11 @@ class ControllerNode(SchemaNode):
             self._analysis_layout = JointStateLayout(names, len(names))
         self._analysis_pub.publish(self._analysis_layout.encode(
             ns, position=[out[2], out[3], out[4], out[1], out[0], *out[5:]]))
+
+    def _reject(self, why: str) -> None:
+        self.rejected_states += 1
+        if self.rejected_states <= 5 or self.rejected_states % 1000 == 0:
+            self.get_logger().warning(f'rejected state #{self.rejected_states}: {why}')
 
     def _check_following_error(self, error: float, ns: int) -> None:
         """Trip when ``|error|`` leaves ``following_error_limit`` once the loop has captured
@@ -228,7 +259,8 @@ class ControllerNode(SchemaNode):
     def figures(self) -> dict[str, Any]:
         """Counters for summaries and diagnostics (numbers)."""
         return {'answered': self.answered, 'duplicate_states': self.duplicates,
-                'resets': self.resets, 'skipped_states': self.skipped_states}
+                'resets': self.resets, 'skipped_states': self.skipped_states,
+                'rejected_states': self.rejected_states, 'internal_resets': self.internal_resets}
 
     def publish_diagnostics(self, final: bool = False) -> None:
         """The controller's status: ERROR on a fault, WARN when the plant fell silent or the
@@ -241,6 +273,12 @@ class ControllerNode(SchemaNode):
             status.level, status.message = DiagnosticStatus.ERROR, f'fault: {self.fault}'
         elif silent:
             status.level, status.message = DiagnosticStatus.WARN, 'plant silent'
+        elif self.rejected_states > self._rejected_seen:
+            status.level = DiagnosticStatus.WARN
+            status.message = f'{self.rejected_states - self._rejected_seen} bad state(s) rejected'
+        elif self.internal_resets > self._resets_seen:
+            status.level = DiagnosticStatus.WARN
+            status.message = 'non-finite control output: controller state reset'
         elif self.placement:
             status.level = DiagnosticStatus.WARN
             status.message = 'realtime placement refused: ' + '; '.join(self.placement)
@@ -252,6 +290,7 @@ class ControllerNode(SchemaNode):
         status.values = [KeyValue(key=k, value=str(v).lower() if isinstance(v, bool) else str(v))
                          for k, v in values.items()
                          if v is not None and not (isinstance(v, float) and math.isnan(v))]
+        self._rejected_seen, self._resets_seen = self.rejected_states, self.internal_resets
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [status]

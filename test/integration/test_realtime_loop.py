@@ -190,3 +190,41 @@ def test_realtime_fault_ends_the_run_with_its_code(tmp_path):
                   '--set', 'controller.following_error_limit=3e-5')
     assert res.returncode == EXIT_FAULT, res.stdout + res.stderr
     assert 'drive fault' in res.stderr and 'Traceback' not in res.stderr
+
+
+@pytest.mark.parametrize('bad', ['no_positions', 'nan', 'inf_velocity'])
+def test_controller_rejects_malformed_and_non_finite_states_and_keeps_running(context, bad):
+    """A joint state with no positions, or a NaN/Inf in it, is rejected and counted; the
+    controller keeps answering the good states after it (it died with an IndexError before)."""
+    from dz_control.ros.controller_node import ControllerNode
+    from dz_control.scenario import load_scenario
+    ctrl = ControllerNode(parameter_overrides=dict(load_scenario('pmsm')['controller'],
+                                                   clock_mode='lockstep'), context=context)
+    node = Node('bad_plant', context=context)
+    pub = node.create_publisher(JointState, 'joint_states', STATE_QOS)
+    answers: list[float] = []
+    node.create_subscription(JointState, 'drive/command',
+                             lambda m: answers.append(m.effort[0]), STATE_QOS)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(ctrl)
+    ex.add_node(node)
+
+    def state(k: int, position: list[float], velocity: list[float]) -> JointState:
+        msg = JointState(name=['motor'], position=position, velocity=velocity, effort=[0.0])
+        ns_to_stamp(k * 500_000, msg.header.stamp)
+        return msg
+
+    try:
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0, 10.0)
+        pub.publish(state(0, [0.0], [0.0]))
+        assert spin_until(ex, lambda: len(answers) == 1, 10.0)
+        malformed = {'no_positions': state(1, [], []), 'nan': state(1, [float('nan')], [0.0]),
+                     'inf_velocity': state(1, [0.0], [float('inf')])}[bad]
+        pub.publish(malformed)
+        assert spin_until(ex, lambda: ctrl.rejected_states == 1, 10.0)
+        pub.publish(state(2, [1e-5], [0.0]))
+        assert spin_until(ex, lambda: len(answers) == 2, 10.0), 'the controller stopped'
+        assert all(np.isfinite(answers))
+    finally:
+        ctrl.destroy_node()
+        node.destroy_node()
