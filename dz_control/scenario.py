@@ -107,7 +107,19 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> dict[str, dict[str, A
             has an unknown section or ``run.`` / ``identify.`` key (named).
     """
     path = scenario_path(name_or_path)
-    data = read_param_file(path)
+    out = read_sections(path)
+    check_sections(out, str(path))
+    return out
+
+
+def read_sections(path: str | os.PathLike[str]) -> dict[str, dict[str, Any]]:
+    """Any ROS 2 parameter file as ``{section: {param: value}}``, sections as written
+    (``/**``, ``/ns/node`` ...): what a node executable's ``--params-file`` reads.
+
+    Raises:
+        ParameterError: The file is unreadable, too large, not UTF-8 or not a parameter file.
+    """
+    data = read_param_file(Path(path))
     if not isinstance(data, dict):
         raise ParameterError(f'{path}: expected a mapping of node sections')
     out: dict[str, dict[str, Any]] = {}
@@ -115,7 +127,6 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> dict[str, dict[str, A
         if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'), dict):
             raise ParameterError(f'{path}: section {node!r} has no ros__parameters mapping')
         out[str(node)] = flatten(section['ros__parameters'])
-    check_sections(out, str(path))
     return out
 
 

@@ -28,7 +28,7 @@ import sys
 from typing import IO
 
 __all__ = ['EXIT_FAULT', 'EXIT_NOT_HELD', 'DriveFault', 'RealtimeNotHeld', 'EXIT_FAILED', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_PARAMETER', 'EXIT_PARTIAL',
-           'EXIT_TERMINATED', 'CommandError', 'DzPlantError', 'DzServoError', 'ParameterError',
+           'EXIT_TERMINATED', 'CommandError', 'Terminated', 'raise_on_sigterm', 'DzPlantError', 'DzServoError', 'ParameterError',
            'SimulationError',
            'exit_code', 'report_error']
 
@@ -82,6 +82,24 @@ class RealtimeNotHeld(DzServoError):
 
     exit_code = EXIT_NOT_HELD
     label = 'realtime not held'
+
+
+class Terminated(DzServoError):
+    """SIGTERM arrived: the job stopped cleanly (outputs closed, temporary files removed)."""
+
+    exit_code = EXIT_TERMINATED
+    label = 'terminated'
+
+
+def raise_on_sigterm() -> None:
+    """Turn SIGTERM into :class:`Terminated` in the main thread (as SIGINT is a
+    KeyboardInterrupt), so that ``finally`` blocks close bags and remove temporary folders."""
+    import signal
+
+    def handler(signum: int, frame: object) -> None:
+        raise Terminated('SIGTERM: stopped')
+
+    signal.signal(signal.SIGTERM, handler)
 
 
 class CommandError(DzPlantError, ValueError):

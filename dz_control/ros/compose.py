@@ -25,6 +25,7 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
+from rclpy.signals import SignalHandlerOptions
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -144,7 +145,10 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             controller_params['cpu'] = rt_cpu  # the plant's CPU, unless the user chose one
     duration = sections['run']['duration_s']
     context = Context()
-    rclpy.init(context=context, args=[])
+    # No rclpy signal handler: Ctrl-C is a KeyboardInterrupt that unwinds through the finally
+    # below (processes stopped, bag closed, temporary folder removed); rclpy's own handler only
+    # shut the context down and the run went on to its end.
+    rclpy.init(context=context, args=[], signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Any] = []
     samples: dict[str, list[float]] = {}
     stamps: list[int] = []
@@ -402,7 +406,10 @@ def identify_deadzone(sections: dict[str, dict[str, Any]], output: Path, *,
     plant_params = dict(sections['plant'], clock_mode='lockstep', duration_s=0.0)
     identify_params = dict(sections.get('identify', {}), output=str(output))
     context = Context()
-    rclpy.init(context=context, args=[])
+    # No rclpy signal handler: Ctrl-C is a KeyboardInterrupt that unwinds through the finally
+    # below (processes stopped, bag closed, temporary folder removed); rclpy's own handler only
+    # shut the context down and the run went on to its end.
+    rclpy.init(context=context, args=[], signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Any] = []
     try:
         nodes.append(IdentifyNode(parameter_overrides=identify_params, context=context))

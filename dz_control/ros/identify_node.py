@@ -50,7 +50,7 @@ from dz_control.identification import (DeadZoneFit, SweepRecord, identify, ident
                                        identify_defaults, identify_from_bag,
                                        write_parameter_file)
 from dz_control.paramyaml import load_param_text
-from dz_control.scenario import load_scenario
+from dz_control.scenario import read_sections
 from dz_plant.errors import EXIT_FAILED, EXIT_OK, DzServoError, ParameterError, report_error
 from dz_plant.ros.params import SchemaNode
 from dz_plant.ros.qos import STATE_QOS, stamp_to_ns
@@ -378,7 +378,7 @@ def _node_matches(pattern: str, fqn: str) -> bool:
 def offline_parameters(argv: Sequence[str], node_name: str = _NODE_NAME) -> dict[str, Any]:
     """The parameters the node would get from ``argv``'s ROS arguments, without rclpy.init.
 
-    Reads the ``--params-file`` files (with :func:`dz_control.scenario.load_scenario`) and the
+    Reads the ``--params-file`` files (with :func:`dz_control.scenario.read_sections`) and the
     ``-p [node:]name:=value`` rules of every ``--ros-args`` block, and merges them as rcl and
     rclpy do: the rules and file sections are collected per node key (``/**`` for a ``-p``
     without a node), later ones overriding earlier ones under the same key, then the keys that
@@ -415,7 +415,7 @@ def offline_parameters(argv: Sequence[str], node_name: str = _NODE_NAME) -> dict
             key = '/' + node.lstrip('/') if node else '/**'
             sections.setdefault(key, {})[param] = _rule_value(param, text)
         elif flag == '--params-file':
-            for node, params in load_scenario(arg).items():
+            for node, params in read_sections(arg).items():
                 sections.setdefault('/' + node.lstrip('/'), {}).update(params)
         elif flag in ('-r', '--remap') and ':=' in arg:
             lhs, target = arg.split(':=', 1)

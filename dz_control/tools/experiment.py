@@ -28,7 +28,7 @@ from dz_control.fileio import check_writable, write_json_atomic
 from dz_control.realtime import format_realtime
 from dz_control.ros.compose import SUMMARY_KEYS, RunResult, identify_deadzone, run_scenario
 from dz_control.scenario import apply_overrides, load_scenario, scenario_path
-from dz_plant.errors import DzServoError, ParameterError
+from dz_plant.errors import DzServoError, ParameterError, raise_on_sigterm
 
 __all__ = ['format_summary', 'main']
 
@@ -121,6 +121,7 @@ def main(argv: Sequence[str]) -> int:
     """``dz-run [SCENARIO] [options]``: one closed-loop run. Returns the exit code of
     :mod:`dz_plant.errors` (0 success, 1 run failed, 2 invalid parameter)."""
     args = _parser().parse_args(list(argv))
+    raise_on_sigterm()
     try:
         if args.json:
             check_writable(args.json, overwrite=args.force, what='--json')
@@ -159,7 +160,7 @@ def main(argv: Sequence[str]) -> int:
                 shutil.copy2(params_file, out_dir / params_file.name)
                 identified['parameter_file'] = str(out_dir / params_file.name)
             result.summary['identification'] = identified
-    except (DzServoError, OSError) as err:
+    except (DzServoError, OSError, KeyboardInterrupt) as err:
         return report_error('dz-run', err)
     print(format_summary(result))
     if 'identification' in result.summary:

@@ -271,11 +271,12 @@ def test_main_exit_codes(tmp_path):
     assert main(['dz-identify', '--from-bag', str(tmp_path / 'none'), '--ros-args', '-p',
                  'sweep.repeats:=0']) == 2
     out = tmp_path / 'x.yaml'
-    assert main(['dz-identify', '--from-bag', str(tmp_path / 'none'), '-o', str(out)]) == 1
+    # A missing input bag is an invalid input file (exit 2, as README documents).
+    assert main(['dz-identify', '--from-bag', str(tmp_path / 'none'), '-o', str(out)]) == 2
     assert not out.exists()
     # --params-file with the shipped scenario is accepted (identify section).
     config = Path(__file__).resolve().parents[2] / 'config' / 'pmsm.yaml'
     assert main(['dz-identify', '--from-bag', str(tmp_path / 'none'), '--ros-args',
-                 '--params-file', str(config)]) == 1
+                 '--params-file', str(config)]) == 2
     assert math.isfinite(yaml.safe_load(config.read_text())['identify']['ros__parameters'][
         'sweep.v_max'])
