@@ -94,6 +94,18 @@ def _next4(x: tuple[float, float, float, float], h: float, k1: tuple[float, floa
 
 
 @inline_kernel
+def _stage_inputs(voltage: float, t: float, half: float, h: float, dz: np.ndarray,
+                  varying: bool, u_held: float) -> tuple[float, float, float]:
+    """The amplifier output at one RK4 substep's stage times ``t``, ``t + h/2``, ``t + h``:
+    the time-varying dead-zone evaluated at each, or ``u_held`` (a constant dead-zone, once
+    per sample, or the drive disabled)."""
+    if varying:
+        return (deadzone_at(voltage, t, dz), deadzone_at(voltage, half, dz),
+                deadzone_at(voltage, t + h, dz))
+    return u_held, u_held, u_held
+
+
+@inline_kernel
 def _held(x: float, x_new: float, j: int, nx: int, locked: bool, c: np.ndarray,
           lock: int) -> float:
     """Component ``j`` after a substep: frozen while locked where the lock mask says so."""
@@ -215,16 +227,10 @@ def _advance_scalars(model: int, c: np.ndarray, s: np.ndarray, buf: np.ndarray,
     x = (xs[0], xs[1] if nx > 1 else 0.0, xs[2] if nx > 2 else 0.0, xs[3] if nx > 3 else 0.0)
     w = buf.shape[0] - 8
     xd = buf[w + W_XD]
-    u1 = u_held
-    u2 = u_held
-    u4 = u_held
     for i in range(substeps):
         t = t0 + i * h
         half = t + 0.5 * h
-        if varying and enabled:
-            u1 = deadzone_at(voltage, t, dz)
-            u2 = deadzone_at(voltage, half, dz)
-            u4 = deadzone_at(voltage, t + h, dz)
+        u1, u2, u4 = _stage_inputs(voltage, t, half, h, dz, varying and enabled, u_held)
         k1 = _slopes(model, t, x, u1, p, history, c, s, buf, xd)
         k2 = _slopes(model, half, _point4(x, 0.5 * h, k1), u2, p, history, c, s, buf, xd)
         k3 = _slopes(model, half, _point4(x, 0.5 * h, k2), u2, p, history, c, s, buf, xd)
@@ -273,16 +279,10 @@ def _advance_rows(model: int, c: np.ndarray, s: np.ndarray, buf: np.ndarray, vol
     y, x_new, dx, xd = buf[w + W_Y], buf[w + W_XNEW], buf[w + W_DX], buf[w + W_XD]
     locked = s[S_LOCKED] != 0.0
     lock = int(c[C_LOCK])
-    u1 = u_held
-    u2 = u_held
-    u4 = u_held
     for i in range(substeps):
         t = t0 + i * h
         half = t + 0.5 * h
-        if varying and enabled:
-            u1 = deadzone_at(voltage, t, dz)
-            u2 = deadzone_at(voltage, half, dz)
-            u4 = deadzone_at(voltage, t + h, dz)
+        u1, u2, u4 = _stage_inputs(voltage, t, half, h, dz, varying and enabled, u_held)
         _rhs(model, t, x, u1, p, history, c, s, buf, xd, k1)
         rk4_stage(x, 0.5 * h, k1, y)
         _rhs(model, half, y, u2, p, history, c, s, buf, xd, k2)

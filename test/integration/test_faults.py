@@ -361,7 +361,9 @@ def test_plant_killed_dz_run_fails_cleanly_bag_complete_to_the_kill(context, tmp
                            text=True)
     probe = Probe(context)
     try:
-        assert probe.spin_until(lambda: len(probe.errors) > 3000 or run.poll() is not None,
+        # dz-run streams 2 s before the reset that makes sample 0 (the bag starts there): kill
+        # well after it.
+        assert probe.spin_until(lambda: len(probe.errors) > 10000 or run.poll() is not None,
                                 60.0), 'the loop did not start'
         assert run.poll() is None, run.communicate()
         plants = [pid for pid, cmd in _children(run.pid) if 'dz_plant.ros.plant_node' in cmd]
@@ -765,7 +767,9 @@ def test_realtime_plant_counts_duplicates_and_ignores_future_stamps(context, tmp
         plant.stop()
         probe.destroy()
         node.destroy_node()
-    assert 0.9 * dups <= stale_dups <= dups + 5, (stale_dups, dups)
+    # Every second copy is stale; a slow commander in this process adds a few answers older
+    # than max_command_age.
+    assert 0.9 * dups <= stale_dups <= dups + 50, (stale_dups, dups)
     # The future command is one more stale (answers older than max_command_age from a slow
     # commander in this process may add a few more).
     assert int(after['stale_commands']) >= stale_dups + 1, (after, stale_dups)

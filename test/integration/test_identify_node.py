@@ -105,7 +105,10 @@ def test_lockstep_recovers_configured_deadzone(context, nodes, tmp_path, deadzon
 
 @pytest.mark.realtime
 def test_realtime_recovers_paper_deadzone(context, nodes, tmp_path):
-    plant = _plant(context, PAPER, clock_mode='realtime')
+    # The identification node answers from this process (GIL shared with the tick): allow its
+    # late answers as fresh for the 20 ms settle (a step holds one voltage, so a late answer
+    # costs nothing); with the default 2 ms they were stale, 0 V, and 38 of 121 points outliers.
+    plant = _plant(context, PAPER, clock_mode='realtime', max_command_age=40)
     out = tmp_path / 'identified.yaml'
     # A realtime loop answers a few samples late (more under load): the default 20 ms settle.
     sweep = {**SHORT, 'sweep.settle_s': 0.02}
