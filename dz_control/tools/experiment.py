@@ -119,7 +119,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str]) -> int:
     """``dz-run [SCENARIO] [options]``: one closed-loop run. Returns the exit code of
-    :mod:`dz_plant.errors` (0 success, 1 run failed, 2 invalid parameter)."""
+    :mod:`dz_plant.errors` (0 success, 1 run failed, 2 invalid parameter, 4 drive fault,
+    5 realtime not held, 143 SIGTERM)."""
     args = _parser().parse_args(list(argv))
     raise_on_sigterm()
     try:
