@@ -97,6 +97,12 @@ class PlantNode(RealtimeLoop, SchemaNode):
         super().__init__(node_name, parameter_overrides=parameter_overrides, **kwargs)
         model, _, values = self.declare_selected_schema('model', 'pmsm', plant_defaults)
         self.config, self.sim = build_plant(values)
+        # Load the plant kernel now (compile it, on a fresh install location), at normal
+        # priority: in the first realtime tick it ran under SCHED_FIFO on the loop's CPU, and
+        # an installed copy's first start timed out after 60 s. reset() re-seeds the noise and
+        # clears the history, so the run is unchanged.
+        self.sim.step(0.0)
+        self.sim.reset()
         self.duration_s = self.config.duration_s
         self._values = values
         self.dt = self.sim.dt

@@ -56,8 +56,11 @@ def _installed_env(workspace: Path) -> dict[str, str]:
 def test_installed_plant_runs_and_stops(workspace, tmp_path):
     exe = workspace / 'install' / 'dz_servo' / 'lib' / 'dz_servo' / 'plant'
     proc = subprocess.run([str(exe), '--ros-args', '-p', 'clock_mode:=realtime',
-                           '-p', 'duration_s:=0.2', '-p', 'wait_for_commander:=false'], capture_output=True, text=True,
-                          timeout=60, env=_installed_env(workspace), cwd=tmp_path)
+                           '-p', 'duration_s:=0.2', '-p', 'wait_for_commander:=false'],
+                          capture_output=True, text=True,
+                          # numba's cache is per source path: the installed copy compiles its
+                          # kernels on its first start (about a minute on this host).
+                          timeout=300, env=_installed_env(workspace), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert 'plant ready' in proc.stderr
 
