@@ -162,7 +162,9 @@ class Recorder(SchemaNode):
     the first two stamps), ``queue_depth``, ``chunk_interval_s``, ``chunk_size``,
     ``compression``, ``split_duration_s``, ``split_size_mb``, ``drain_max`` (messages taken per
     callback beyond the first, 0 = one per callback), ``duration_s`` (for ``main``: stop
-    after this much wall time, 0 = until a signal).
+    after this much wall time, 0 = until a signal), ``record_from_reset`` (record each
+    periodic topic from its first message after the plant's ``~/reset``: dz-run's realtime
+    sample 0).
 
     Args:
         node_name: Node name (default ``recorder``).
@@ -198,7 +200,6 @@ class Recorder(SchemaNode):
         self._depth = int(p['queue_depth'])
         self._drain = int(p['drain_max'])
         self._from_reset = bool(p['record_from_reset'])
-        self._best_effort = bool(p['best_effort_periodic'])
         self._periodic = {self.resolve_topic_name(t) for t in p['periodic_topics']}
         self._lock = threading.Lock()
         self.stats: dict[str, TopicStats] = {}
@@ -230,7 +231,6 @@ class Recorder(SchemaNode):
             'queue_depth': 10000, 'chunk_interval_s': 0.5, 'chunk_size': 1024 * 1024,
             'compression': 'zstd', 'split_duration_s': 0.0, 'split_size_mb': 0.0,
             'duration_s': 0.0, 'drain_max': 256, 'record_from_reset': False,
-            'best_effort_periodic': False,
         }
         out: dict[str, Any] = {}
         for name, default in defaults.items():
@@ -272,8 +272,8 @@ class Recorder(SchemaNode):
         publishers = self.get_publishers_info_by_topic(topic)
         # Best effort only when every known publisher is best effort: a reliable subscription
         # would not match them, and a best-effort one could drop samples of reliable ones.
-        best_effort = (self._best_effort and topic in self._periodic) or (bool(publishers) and all(
-            i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in publishers))
+        best_effort = bool(publishers) and all(
+            i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in publishers)
         transient = bool(publishers) and all(
             i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in publishers)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self._depth,
