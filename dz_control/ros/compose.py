@@ -49,7 +49,7 @@ from dz_control.ros.processes import (
 )
 from dz_control.ros.record_node import Recorder
 from dz_control.ros.run_end import track_locks, wind_down
-from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
+from dz_control.ros.spinner import REALTIME_NAP_S, DirectSpinner, hot_subscriptions
 from dz_control.runsummary import locked_intervals, tracking_figures
 from dz_plant.config import build_plant
 from dz_plant.errors import (
@@ -311,7 +311,8 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             if taps is not None:
                 taps.attach(plant, controller_node)  # the live view beside: no DDS reader
             spinner = DirectSpinner(executor, hot_subscriptions(
-                nodes, ('joint_states', 'drive/command', 'controller/analysis', 'clock')))
+                nodes, ('joint_states', 'drive/command', 'controller/analysis', 'clock')),
+                nap_s=REALTIME_NAP_S if realtime else 0.0)
 
             def progress_now() -> int:
                 return plant.sim.step_index if plant is not None else len(stamps)

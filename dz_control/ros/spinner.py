@@ -37,7 +37,15 @@ from rclpy.time_source import TimeSource
 
 from dz_plant.ros.take import take
 
-__all__ = ['DirectSpinner', 'hot_subscriptions', 'time_source_subscriptions']
+__all__ = ['REALTIME_NAP_S', 'DirectSpinner', 'hot_subscriptions', 'time_source_subscriptions']
+
+#: How long dz-run's recorder sleeps between drains beside a realtime loop (s). Busy-polling,
+#: dz-run held a whole CPU (100%) beside a 2 kHz loop, and with both virtual CPUs busy the host
+#: took the loop's CPU away for 1-2.5 ms several times a second (a bare 2 kHz sleep loop: 0 ticks
+#: over 1 ms late in 10 s with the other CPU idle, 7-41 with it spinning; 2026-12-16). Napping
+#: 2 ms it takes 21-25%, and the readers' 10,000-deep queues hold 2 ms many times over (0
+#: sequence gaps in 40,001 states and 39,995 commands, 20 s runs).
+REALTIME_NAP_S = 0.002
 
 
 def _is_time_source(sub: Subscription) -> bool:
@@ -67,14 +75,21 @@ class DirectSpinner:
         housekeeping_s: How often the executor gets a non-blocking turn (s).
         idle_after_s: Busy-poll this long after the last message before blocking (s); 0 blocks
             as soon as a round finds nothing (lowest CPU, a few tens of us more latency).
+        nap_s: When > 0, a round that finds nothing sleeps this long instead (s), and the next
+            round drains what queued meanwhile: for a reader that only stores (the recorder
+            beside a realtime loop), whose log time is the middleware's receive time, not the
+            take's. Blocking woke dz-run at every message of a 2 kHz loop, and busy-polling
+            held a whole CPU (see :data:`REALTIME_NAP_S`).
     """
 
     def __init__(self, executor: Executor, subscriptions: list[Subscription],
-                 housekeeping_s: float = 0.01, idle_after_s: float = 2e-3) -> None:
+                 housekeeping_s: float = 0.01, idle_after_s: float = 2e-3,
+                 nap_s: float = 0.0) -> None:
         self.executor = executor
         self.subscriptions = subscriptions
         self.housekeeping_ns = int(housekeeping_s * 1e9)
         self.idle_after_ns = int(idle_after_s * 1e9)
+        self.nap_s = float(nap_s)
         self.taken = 0
         context = executor.context
         self._context_handle = context.handle
@@ -126,6 +141,8 @@ class DirectSpinner:
             if n:
                 self.taken += n
                 last_activity = now
+            elif self.nap_s > 0:
+                time.sleep(self.nap_s)
             elif now - last_activity >= self.idle_after_ns:
                 self._block(min(next_house - now, 1_000_000))
             if now >= next_house:
