@@ -223,32 +223,87 @@ class Window:
 
 
 class Histogram:
-    """Fixed-memory distribution of durations: 1 us bins up to 100 ms, plus the exact maximum.
+    """Fixed-memory distribution of durations, plus the exact maximum: 1 us bins below
+    :attr:`FINE_US`, :attr:`COARSE_US` bins from there to :attr:`CAP_US`, where it saturates.
 
-    Percentiles over a whole run (a 10-minute soak has 1.2 million ticks) at a constant 800 kB,
-    so the node's memory stays flat however long it runs.
+    Percentiles over a whole run (a 10-minute soak has 1.2 million ticks) at a constant 32 kB,
+    so the node's memory stays flat however long it runs. Why two widths: the summary runs in
+    the node's executor thread once a second, holding the GIL, and over 100,000 1-us bins its
+    cumulative sum and search took about 3 ms (perf, 2026-12-16): the realtime tick thread
+    waited for the GIL behind it, once a second, and a burst of ticks was late. Over 3,960 bins
+    it takes about 20 us. Above 2 ms a tick is a fault anyway; 50 us resolution there is plenty.
     """
 
-    BINS = 100_000
+    FINE_US = 2_000
+    COARSE_US = 50
+    CAP_US = 100_000
+    BINS = FINE_US + (CAP_US - FINE_US) // COARSE_US
 
     def __init__(self) -> None:
         self.counts = np.zeros(self.BINS, dtype=np.int64)
         self.n = 0
         self.max_ns = 0
 
+    @classmethod
+    def bin_of(cls, ns: int) -> int:
+        """The bin index of a duration of ``ns`` (negative counts as 0, beyond the cap as the
+        last bin)."""
+        us = max(ns, 0) // 1000
+        if us < cls.FINE_US:
+            return us
+        return min(cls.FINE_US + (us - cls.FINE_US) // cls.COARSE_US, cls.BINS - 1)
+
+    @classmethod
+    def centre_us(cls, i: int) -> float:
+        """The centre of bin ``i`` (us)."""
+        if i < cls.FINE_US:
+            return i + 0.5
+        return cls.FINE_US + (i - cls.FINE_US + 0.5) * cls.COARSE_US
+
     def add(self, ns: int) -> None:
         """Count one duration (ns); negative durations count as 0."""
-        self.counts[min(max(ns, 0) // 1000, self.BINS - 1)] += 1
+        self.counts[self.bin_of(ns)] += 1
         self.n += 1
         self.max_ns = max(self.max_ns, ns)
 
+    def capped(self, us: float) -> bool:
+        """Whether a percentile ``us`` from :meth:`summary_us` lies in the saturated last bin."""
+        return us == us and us >= self.centre_us(self.BINS - 1)
+
     def summary_us(self) -> tuple[float, float, float]:
-        """``(p50, p99, max)`` in microseconds (bin centres, 1 us resolution); NaN when empty."""
+        """``(p50, p99, max)`` in microseconds (bin centres); NaN when empty."""
         if not self.n:
             return (math.nan, math.nan, math.nan)
         cdf = np.cumsum(self.counts)
-        p50, p99 = (float(np.searchsorted(cdf, q * self.n)) + 0.5 for q in (0.5, 0.99))
+        p50, p99 = (self.centre_us(int(np.searchsorted(cdf, q * self.n))) for q in (0.5, 0.99))
         return (p50, p99, self.max_ns / 1e3)
+
+
+class SendTimes:
+    """The send times of the last :attr:`SIZE` published states, by step: a ring, O(1) per
+    state. A dict pruned by sorting its keys every 2,048 states held the realtime tick thread
+    for 2.2 ms once a second (ftrace, 2026-12-16), a burst of late ticks each time."""
+
+    SIZE = 4096  # 2 s at 2 kHz: an answer older than that is stale anyway
+
+    def __init__(self) -> None:
+        self._steps = [-1] * self.SIZE
+        self._ns = [0] * self.SIZE
+
+    def put(self, step: int, ns: int) -> None:
+        """Remember that state ``step`` was sent at ``ns``."""
+        i = step % self.SIZE
+        self._steps[i] = step
+        self._ns[i] = ns
+
+    def get(self, step: int) -> int | None:
+        """The send time of state ``step``, or ``None`` when unknown or overwritten."""
+        i = step % self.SIZE
+        return self._ns[i] if self._steps[i] == step else None
+
+    def clear(self) -> None:
+        """Forget every send time (a reset)."""
+        self._steps = [-1] * self.SIZE
 
 
 class TimingStats:

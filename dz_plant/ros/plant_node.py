@@ -68,7 +68,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from dz_plant.config import build_plant, plant_defaults
 from dz_plant.deadzone import DeadZone
-from dz_plant.drive import CommandGate, TimingStats, Watchdog, Window
+from dz_plant.drive import CommandGate, SendTimes, TimingStats, Watchdog, Window
 from dz_plant.errors import (
     EXIT_FAILED,
     EXIT_FAULT,
@@ -146,7 +146,7 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         self._stats = TimingStats()
         self._window = Window()
         self._level_reason = ''
-        self._publish_wall_ns: dict[int, int] = {}
+        self._publish_wall_ns = SendTimes()
         #: Called with each published state's ``(stamp ns, positions, velocities, efforts)``
         #: (fresh lists): the in-process live view's tap (``dz_control.ros.live.tap``).
         self.state_tap: Any = None
@@ -221,10 +221,8 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         # Wall clock (CLOCK_REALTIME), the clock of rmw's received_timestamp: a command's
         # latency is its arrival at this process (stamped by the DDS receive thread) minus
         # the state's publish time.
-        self._publish_wall_ns[step] = time.time_ns() if not self.lockstep else time.monotonic_ns()
-        if len(self._publish_wall_ns) > 4096:
-            for k in sorted(self._publish_wall_ns)[:2048]:
-                del self._publish_wall_ns[k]
+        self._publish_wall_ns.put(step, time.time_ns() if not self.lockstep
+                                  else time.monotonic_ns())
         if self._clock_pub is not None:
             clock = Clock()
             ns_to_stamp(stamp, clock.clock)

@@ -66,7 +66,7 @@ class PlantStatus:
             'jitter_p50_us': num(jit[0]), 'jitter_p99_us': num(jit[1]),
             'jitter_max_us': num(jit[2]), 'latency_p50_us': num(lat[0]),
             'latency_p99_us': num(lat[1]),
-            'latency_capped': bool(lat[1] == lat[1] and lat[1] >= stats.latency.BINS - 1),
+            'latency_capped': stats.latency.capped(lat[1]),
             'late_ticks': self.late_ticks, 'missed_commands': self.missed_commands,
             'rejected_commands': self.gate.rejected, 'stale_commands': self.gate.stale,
             'foreign_commands': self.gate.foreign,
