@@ -40,7 +40,7 @@ setup(
         (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
         (f'lib/{PACKAGE}', [f'scripts/ros2run/{name}' for name in _EXECUTABLES]),
     ],
-    package_data={'dz_plant': ['py.typed'], 'dz_control': ['py.typed']},
+    package_data={'dz_plant': ['py.typed', 'ros/fastdds_profile.xml'], 'dz_control': ['py.typed']},
     install_requires=['setuptools', 'numpy', 'pyyaml'],
     zip_safe=True,
     maintainer='dz_servo developers',

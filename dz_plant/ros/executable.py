@@ -25,6 +25,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from dz_plant.config import ParamSpec
 from dz_plant.errors import ParameterError
+from dz_plant.ros.dds_profile import use_profile
 from dz_plant.signals import install_stop_handlers
 
 __all__ = ['handle_help', 'help_text', 'init_ros', 'parameter_lines', 'spin_until', 'wants_help']
@@ -72,13 +73,15 @@ def parameter_lines(specs: Mapping[str, ParamSpec]) -> list[str]:
 
 
 def init_ros(args: list[str] | None, context: Context | None = None) -> None:
-    """``rclpy.init`` without rclpy's signal handlers, with SIGINT/SIGTERM as exceptions.
+    """``rclpy.init`` without rclpy's signal handlers, with SIGINT/SIGTERM as exceptions, and
+    dz_servo's Fast DDS profile (:mod:`dz_plant.ros.dds_profile`) unless the user names one.
 
     Raises:
         ParameterError: a malformed or unknown ROS argument, or a parameter file rcl cannot
             read (missing, a directory, malformed YAML); the message is rcl's.
     """
     install_stop_handlers()
+    use_profile()  # before the first participant (dz_plant.ros.dds_profile)
     try:
         rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
     except RuntimeError as err:  # RCLError, UnknownROSArgsError

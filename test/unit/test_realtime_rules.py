@@ -8,11 +8,13 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 from dz_control.realtime import REALTIME_KEYS, format_realtime, realtime_summary
-from dz_plant.drive import CommandGate, Watchdog, Window
+from dz_plant.drive import CommandGate, Histogram, SendTimes, Watchdog, Window
 from dz_plant.errors import EXIT_FAULT, EXIT_NOT_HELD, DriveFault, RealtimeNotHeld, exit_code
+from dz_plant.ros.dds_profile import PROFILE_ENV, PROFILE_PATH, use_profile
 from dz_plant.rt import KeepAwake, apply_placement
 
 
@@ -65,6 +67,40 @@ def _plant(**over: str) -> dict[str, str]:
          'torque_off_events': '0', 'late_ticks': '0', 'overruns': '0', 'placement': 'ok'}
     d.update(over)
     return d
+
+
+def test_histogram_percentiles_agree_with_numpy_to_their_bin_width():
+    rng = np.random.default_rng(3)
+    # Exponential tick lateness, mean 30 us, with a tail past the fine bins and the cap.
+    ns = np.concatenate([rng.exponential(30_000, 20_000), [2.5e6, 7.3e6, 4e8]]).astype(int)
+    h = Histogram()
+    for v in ns:
+        h.add(int(v))
+    p50, p99, peak = h.summary_us()
+    want50, want99 = np.percentile(ns, [50, 99]) / 1e3
+    assert abs(p50 - want50) <= 1.0 and abs(p99 - want99) <= 1.0   # 1 us bins below 2 ms
+    assert peak == 4e5 and h.n == len(ns)
+    assert not h.capped(p99)
+    # Above 2 ms the bins are 50 us wide; beyond the cap a duration lands in the last bin.
+    assert Histogram.bin_of(2_049_999) == Histogram.bin_of(2_000_000) == Histogram.FINE_US
+    assert Histogram.centre_us(Histogram.bin_of(7_300_000)) == pytest.approx(7_325.0)
+    assert Histogram.bin_of(10**12) == Histogram.BINS - 1 and Histogram.bin_of(-5) == 0
+    slow = Histogram()
+    for _ in range(10):
+        slow.add(10**9)
+    assert slow.capped(slow.summary_us()[1])
+
+
+def test_send_times_keep_the_last_ring_of_states_and_forget_overwritten_ones():
+    times = SendTimes()
+    for step in range(10_000):
+        times.put(step, 1_000 * step)
+    assert times.get(9_999) == 9_999_000 and times.get(10_000 - SendTimes.SIZE) == (
+        (10_000 - SendTimes.SIZE) * 1_000)
+    assert times.get(10_000 - SendTimes.SIZE - 1) is None   # overwritten by a newer state
+    assert times.get(10_000) is None                          # never sent
+    times.clear()
+    assert times.get(9_999) is None
 
 
 def test_realtime_summary_held_with_every_key_and_strict_json():
@@ -174,3 +210,27 @@ def test_foreign_traffic_is_said_in_the_first_lines_only_when_there_is_some():
     busy = {'held': True, 'foreign_commands': 12, 'foreign_states': 0}
     line = next(line for line in format_realtime(busy) if 'FOREIGN' in line)
     assert '12 command(s)' in line and 'ROS domain' in line
+
+
+def test_fast_dds_profile_is_named_unless_the_user_named_one_and_fast_dds_reads_it(tmp_path):
+    import xml.etree.ElementTree as ET
+    env: dict[str, str] = {}
+    assert use_profile(env) == str(PROFILE_PATH) == env[PROFILE_ENV]
+    theirs = {PROFILE_ENV: '/their/profile.xml'}
+    assert use_profile(theirs) == '/their/profile.xml'
+    ns = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    hb = ET.parse(PROFILE_PATH).getroot().find('.//f:data_writer/f:times/f:heartbeatPeriod', ns)
+    assert int(hb.find('f:sec', ns).text) == 0 and int(hb.find('f:nanosec', ns).text) == 10_000_000
+    # Fast DDS itself parses it: a profile it cannot read is an XMLPARSER error in its log.
+    code = ('import rclpy; from rclpy.node import Node; from std_msgs.msg import String\n'
+            'rclpy.init(); n = Node("profile_probe"); n.create_publisher(String, "t", 10)\n'
+            'n.destroy_node(); rclpy.shutdown()')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60, env={**os.environ, PROFILE_ENV: str(PROFILE_PATH)})
+    assert out.returncode == 0, out.stderr
+    assert 'XMLPARSER' not in out.stdout + out.stderr
+    broken = tmp_path / 'broken.xml'
+    broken.write_text('<dds><profiles><data_writer')
+    bad = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60, env={**os.environ, PROFILE_ENV: str(broken)})
+    assert 'XMLPARSER' in bad.stdout + bad.stderr  # the check above can fail
