@@ -207,6 +207,7 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
     rss_early: dict[str, float] = {}
     rss_late: dict[str, float] = {}
     workdir = Path(tempfile.mkdtemp(prefix='dz-run-'))
+    fold: Callable[[], None] | None = None   # reads the analysis kept in one process
     try:
         try:
             collector = Node('run_collector', context=context, **axis)
@@ -236,6 +237,25 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
                     names[:] = list(msg.name)
                     stamps.append(stamp_to_ns(msg.header.stamp))
                     rows.append(tuple(msg.position))
+
+            raw_analysis: list[bytes] = []
+
+            def fold_analysis() -> None:
+                """Read the kept analysis bytes as :func:`on_analysis` would, at once."""
+                if not raw_analysis:
+                    return
+                on_analysis(raw_analysis[0])
+                rest = raw_analysis[1:]
+                many = layout[0].positions_many(rest) if layout and rest else None
+                if many is None:
+                    for data in rest:
+                        on_analysis(data)
+                else:
+                    stamps.extend(many[0].tolist())
+                    rows.extend(map(tuple, many[1].tolist()))
+                raw_analysis.clear()
+
+            fold = fold_analysis
 
             def on_diagnostics(msg: DiagnosticArray) -> None:
                 plant_diag = parse_diagnostics(msg)
@@ -272,7 +292,9 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             else:
                 controller_node = ControllerNode(
                     **axis, parameter_overrides=controller_params, context=context)
-                controller_node.analysis_sink = on_analysis
+                # In one process the bytes are kept and read after the run (fold_analysis):
+                # reading each in the loop cost about 4 us a step.
+                controller_node.analysis_sink = raw_analysis.append
                 nodes.append(controller_node)
                 executor.add_node(controller_node)
             if recorder is not None:
@@ -359,6 +381,8 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             stopped = stop_error(err)
         with signals_deferred():  # a second signal must not cut the teardown short
             wall = time.monotonic() - t_start
+            if fold is not None:
+                fold()
             fault, steps, counters = wind_down(
                 plant, controller_node, loop, spinner, recorder, stopped, stamps, diagnostics,
                 controller_diag, duration, plant_cfg.rate_hz)

@@ -21,6 +21,8 @@ from __future__ import annotations
 import struct
 from collections.abc import Sequence
 
+import numpy as np
+
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
@@ -110,6 +112,26 @@ class JointStateLayout:
     def values(self, data: bytes | memoryview) -> tuple[tuple[float, ...], ...]:
         """``(position, velocity, effort)`` of a message of this stream."""
         return tuple(fmt.unpack_from(data, offset) for offset, fmt in self._arrays)
+
+    def positions_many(self, datas: Sequence[bytes]) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(stamps ns (n,) int64, positions (n, n_position) float64)`` of many messages at
+        once, or ``None`` unless every one is of this stream (then read them one by one).
+
+        For a collector that keeps the raw bytes during a run and reads them after it: one
+        NumPy pass instead of a match and an unpack per message in the loop (about 4 us a
+        message on the lockstep hot path, measured 2026-12-16)."""
+        if not datas or any(len(d) != self._size for d in datas):
+            return None
+        arr = np.frombuffer(b''.join(datas), dtype=np.uint8).reshape(len(datas), self._size)
+        for a, b, expected in self._checked:
+            if not (arr[:, a:b] == np.frombuffer(expected, dtype=np.uint8)).all():
+                return None
+        sec = arr[:, 4:8].copy().view('<i4')[:, 0].astype(np.int64)
+        nsec = arr[:, 8:12].copy().view('<u4')[:, 0].astype(np.int64)
+        offset, fmt = self._arrays[0]
+        n = fmt.size // 8
+        pos = arr[:, offset:offset + 8 * n].copy().view('<f8').reshape(len(datas), n)
+        return sec * 1_000_000_000 + nsec, pos
 
     @staticmethod
     def decode(data: bytes | memoryview) -> JointState:
