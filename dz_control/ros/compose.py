@@ -383,6 +383,8 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             wall = time.monotonic() - t_start
             if fold is not None:
                 fold()
+            if taps is not None:
+                taps.flush()  # the live view ends on the run's last samples
             fault, steps, counters = wind_down(
                 plant, controller_node, loop, spinner, recorder, stopped, stamps, diagnostics,
                 controller_diag, duration, plant_cfg.rate_hz)

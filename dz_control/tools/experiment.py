@@ -44,7 +44,7 @@ from dz_control.ros.compose import (
     identify_deadzone,
     run_scenario,
 )
-from dz_control.ros.live.beside import DEFAULT_PORT, LiveTaps, start_beside
+from dz_control.ros.live.beside import DEFAULT_PORT, SharedTaps, start_beside
 from dz_control.runinfo import overrides as changed_parameters
 from dz_control.scenario import (
     apply_overrides,
@@ -227,7 +227,7 @@ def main(argv: Sequence[str]) -> int:
             param_files = [scenario_path(args.scenario), params_file]
         else:
             param_files = [scenario_path(args.scenario)]
-        taps = LiveTaps() if args.live is not None else None
+        taps = SharedTaps() if args.live is not None else None
         if taps is not None:
             start_beside(args.live, args.scenario, args.set or [], taps=taps)
         result = run_scenario(name, sections, stall_timeout_s=args.stall_timeout,

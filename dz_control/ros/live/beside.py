@@ -4,16 +4,19 @@ view draws (the scenario's plant, or a bag's): shared by ``dz-live``, ``dz-run``
 from __future__ import annotations
 
 import atexit
+import json
+import subprocess
 import sys
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from dz_control.errors import RunError
+from dz_control.ros.live.shared import SharedTaps
 from dz_control.ros.live.tap import LiveTaps
 from dz_control.scenario import apply_overrides, load_scenario
 
-__all__ = ['DEFAULT_PORT', 'LiveTaps', 'plant_for_view', 'start_beside']
+__all__ = ['DEFAULT_PORT', 'LiveTaps', 'SharedTaps', 'plant_for_view', 'start_beside']
 
 #: The Foxglove WebSocket port ``dz-live`` and ``dz-run --live`` serve on by default.
 DEFAULT_PORT = 8765
@@ -42,7 +45,10 @@ def start_beside(port: int, scenario: str | None, sets: Sequence[str] = (),
     """Start the live view beside a run in this process (``dz-run --live``); return a function
     that stops it and its ``ws://host:port`` address, once it serves.
 
-    A thread with its own ROS context. Given ``taps`` (passed to the run too:
+    Given :class:`~dz_control.ros.live.shared.SharedTaps` (``dz-run --live``), a process of
+    its own reading the taps' shared block (:mod:`~dz_control.ros.live.shared`: the loop's
+    interpreter is not shared with the view). Otherwise a thread with its own ROS context.
+    Given ``taps`` (passed to the run too:
     ``run_scenario(..., taps=taps)``), the loop's newest state, command and analysis come from
     the in-process nodes' slots (:mod:`~dz_control.ros.live.tap`: no DDS reader, so no extra
     delivery on the loop's thread), or, when the run's nodes are processes (realtime), from
@@ -62,9 +68,11 @@ def start_beside(port: int, scenario: str | None, sets: Sequence[str] = (),
         ParameterError: unknown scenario or malformed ``--set``.
         RunError: it did not serve (port taken...) within ``timeout_s``.
     """
+    model, physics = plant_for_view(scenario, [s for s in sets if s.startswith('plant.')])
+    if isinstance(taps, SharedTaps):
+        return _start_process(port, model, physics, timeout_s, announce, taps)
     from dz_control.ros.live.node import serve
 
-    model, physics = plant_for_view(scenario, [s for s in sets if s.startswith('plant.')])
     stop, ready = threading.Event(), threading.Event()
     box: dict[str, Any] = {}
 
@@ -94,3 +102,45 @@ def start_beside(port: int, scenario: str | None, sets: Sequence[str] = (),
 
     atexit.register(halt)
     return halt, box['url']
+
+
+def _start_process(port: int, model: str | None, physics: dict[str, Any], timeout_s: float,
+                   announce: bool, taps: SharedTaps) -> tuple[Callable[[], None], str]:
+    """:func:`start_beside` for :class:`~dz_control.ros.live.shared.SharedTaps`: the view in
+    its own process (:mod:`~dz_control.ros.live.view_process`), reading the taps' block."""
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'dz_control.ros.live.view_process', '--shared', taps.name,
+         '--port', str(port), *(['--model', model] if model else []),
+         '--physics', json.dumps(physics)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.append(proc.stdout.readline().strip()),
+                              daemon=True)
+    reader.start()
+    reader.join(timeout_s)
+    first = lines[0] if lines else ''
+    done = [False]
+
+    def halt() -> None:
+        if done[0]:
+            return
+        done[0] = True
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        taps.close()
+
+    if not first.startswith('serving '):
+        halt()
+        why = first.removeprefix('error: ') if first else f'no server within {timeout_s:g} s'
+        raise RunError(f'--live: {why}')
+    url = first.removeprefix('serving ')
+    if announce:
+        print(f'live view: {url} (Foxglove: Open connection, Foxglove WebSocket)', flush=True)
+    atexit.register(halt)
+    return halt, url

@@ -9,8 +9,9 @@ store each message as they publish it into a :class:`Slot` (one reference store,
 under the GIL: no lock, no copy), and the live view reads the slots at its display rate,
 encoding the one state it shows. See :data:`MEASURED` for the figures behind the choice.
 
-The tap applies when plant and controller run in the process of the view (lockstep,
-``dz-run --live``). When they are processes of their own (realtime), the run says so
+The tap applies when plant and controller run in the process of the run (lockstep,
+``dz-run --live``); ``dz-run --live`` shows them from a process of its own, which reads a
+shared block the taps mirror into (:mod:`~dz_control.ros.live.shared`). When they are processes of their own (realtime), the run says so
 (:meth:`LiveTaps.attach` without nodes) and the view subscribes through DDS as ``dz-live``
 does. ``diagnostics`` (1 Hz a node) always comes through DDS.
 """
@@ -56,6 +57,11 @@ MEASURED = {
     'tick_cpu_us': '43 (3 new samples, PMSM scene, unthreaded send)',
     # 10 s realtime PMSM, 2 interleaved pairs: the view subscribes (separate processes).
     'realtime_on_time_ratio': 'without 0.99945, 0.99885; with --live 0.99855, 0.9997',
+    # The view in its own process (dz_control.ros.live.shared), 16:05 and 16:08 UTC:
+    'ratio_shared_process': ['1.025 [0.839, 1.227] (3 pairs; without 15,366 [11,476, 15,440] '
+                             'steps/s, with 14,086 [12,897, 15,832]; client 126 msgs/s)',
+                             '0.923 [0.754, 1.131] (5 pairs; without 11,931 [10,587, 13,381],'
+                             ' with 12,040 [7,981, 12,649]; client 140 msgs/s)'],
 }
 
 
@@ -127,3 +133,7 @@ class LiveTaps:
         controller.command_tap = self.slots['drive/command'].put
         controller.analysis_tap = self.slots['controller/analysis'].put
         self.mode = 'tap'
+
+    def flush(self) -> None:
+        """The run ended (the in-process view reads the slots themselves: nothing to do; see
+        :class:`~dz_control.ros.live.shared.SharedTaps`)."""

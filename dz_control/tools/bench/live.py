@@ -29,7 +29,7 @@ from typing import Any
 
 from dz_control.errors import RunError
 from dz_control.ros.compose import run_scenario
-from dz_control.ros.live.beside import LiveTaps, start_beside
+from dz_control.ros.live.beside import SharedTaps, start_beside
 
 __all__ = ['LIVE_TARGET_RATIO', 'bench_live']
 
@@ -86,7 +86,7 @@ def bench_live(make_sections: Callable[[], dict[str, dict[str, Any]]],
         gc.collect()
         base = run_scenario('pmsm', make_sections()).summary['steps_per_s']
         gc.collect()
-        taps = LiveTaps()
+        taps = SharedTaps()
         halt, url = start_beside(0, 'pmsm', announce=False, taps=taps)
         try:
             live, got, wall = _with_client(url, lambda: run_scenario(

@@ -1,0 +1,178 @@
+"""The live view in a process of its own, fed through shared memory (issue 16, "It must not
+cost the loop").
+
+Beside a lockstep run the view's Python ran in the run's process: with the in-process taps
+(:mod:`~dz_control.ros.live.tap`) no DDS reader was left, and still the ratio of steps/s with
+the view to without moved between 0.57 and 1.06 (:data:`~dz_control.ros.live.tap.MEASURED`);
+a bare Python thread waking at 100 Hz beside the loop cost as much, so the interpreter lock
+shared with the loop's only thread was the suspect. Here the view runs in its own process
+(its own interpreter, on the other core) and the loop's thread only copies a message into a
+shared block now and then:
+
+* :class:`SharedTaps` (the run's side) keeps :class:`~dz_control.ros.live.tap.LiveTaps`'
+  in-process slots and mirrors each stream into the block at most every
+  :data:`MIRROR_PERIOD_NS` (5 times the default display rate, 100 Hz): a clock read per
+  message, a copy of the bytes (and for the state its encoding) a few hundred times a second.
+  :meth:`SharedTaps.flush` mirrors the newest of each at the end, so the last sample of a
+  run is what the viewer ends on.
+* :class:`SharedView` (the view's side) reads the block with the same interface as
+  ``LiveTaps`` (``mode``, ``slots[topic].take()``), each sample once.
+
+The block: a header (the run's ``mode``: undecided, in-process taps, or DDS) and one slot per
+stream, each a sequence counter (a seqlock: odd while written), a length and the CDR bytes.
+A reader that meets an odd or changed counter takes nothing that tick and gets the sample at
+the next one.
+"""
+from __future__ import annotations
+
+import struct
+import time
+from collections.abc import Sequence
+from multiprocessing import resource_tracker, shared_memory
+from typing import Any
+
+from dz_control.ros.live.tap import LiveTaps
+
+__all__ = ['MIRROR_PERIOD_NS', 'SLOT_BYTES', 'SharedTaps', 'SharedView']
+
+#: Most often a stream is copied into the block (ns): 2 ms, 500 Hz, five times the display rate.
+MIRROR_PERIOD_NS = 2_000_000
+#: Room for one message (bytes): a JointState of a dozen names and values is about 400.
+SLOT_BYTES = 4096
+_TOPICS = ('joint_states', 'drive/command', 'controller/analysis')
+_MODES = (None, 'tap', 'dds')
+_HEADER = 8
+_SLOT = 16 + SLOT_BYTES          # seq (u64), length (u32), pad (u32), bytes
+_U64 = struct.Struct('<Q')
+_U32 = struct.Struct('<I')
+
+
+def _offset(i: int) -> int:
+    return _HEADER + i * _SLOT
+
+
+class SharedTaps(LiveTaps):
+    """:class:`~dz_control.ros.live.tap.LiveTaps` that also mirror the streams into a shared
+    block for a view in another process (:class:`SharedView`, by :attr:`name`).
+
+    Attributes:
+        name: The shared block's name (``SharedView(name)``).
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._shm = shared_memory.SharedMemory(create=True, size=_HEADER + len(_TOPICS) * _SLOT)
+        self.name = self._shm.name
+        self._buf = self._shm.buf
+        self._buf[:_HEADER] = bytes(_HEADER)
+        self._seq = [0] * len(_TOPICS)
+        self._next = [0] * len(_TOPICS)
+        self._too_big = 0
+
+    def attach(self, plant: Any = None, controller: Any = None) -> None:
+        """As :meth:`LiveTaps.attach`, and the taps also mirror into the block."""
+        super().attach(plant, controller)
+        if self.mode == 'tap':
+            slots = [self.slots[t] for t in _TOPICS]
+            state_put = plant.state_tap
+            encode = slots[0].encode
+
+            def state_tap(stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+                          effort: Sequence[float]) -> None:
+                state_put(stamp_ns, position, velocity, effort)
+                if time.monotonic_ns() >= self._next[0]:
+                    self._mirror(0, encode((stamp_ns, position, velocity, effort)))
+
+            def tap(i: int) -> Any:
+                put = slots[i].put
+
+                def put_and_mirror(data: bytes) -> None:
+                    put(data)
+                    if time.monotonic_ns() >= self._next[i]:
+                        self._mirror(i, data)
+                return put_and_mirror
+
+            plant.state_tap = state_tap
+            controller.command_tap = tap(1)
+            controller.analysis_tap = tap(2)
+        self._buf[0] = _MODES.index(self.mode)
+
+    def _mirror(self, i: int, data: bytes) -> None:
+        n = len(data)
+        if n > SLOT_BYTES:
+            self._too_big += 1
+            return
+        off = _offset(i)
+        buf = self._buf
+        seq = self._seq[i] + 1
+        _U64.pack_into(buf, off, seq)             # odd: being written
+        _U32.pack_into(buf, off + 8, n)
+        buf[off + 16:off + 16 + n] = data
+        _U64.pack_into(buf, off, seq + 1)         # even: complete
+        self._seq[i] = seq + 1
+        self._next[i] = time.monotonic_ns() + MIRROR_PERIOD_NS
+
+    def flush(self) -> None:
+        """Mirror the newest sample of each stream (the end of a run)."""
+        for i, topic in enumerate(_TOPICS):
+            slot = self.slots[topic]
+            if slot.value is not None:
+                value = slot.value
+                self._mirror(i, value if slot.encode is None else slot.encode(value))
+
+    def close(self) -> None:
+        """Release and remove the block (the view has stopped)."""
+        self._buf = None  # type: ignore[assignment] - the memoryview must go first
+        self._shm.close()
+        try:
+            self._shm.unlink()
+        except FileNotFoundError:
+            pass
+
+
+class _SharedSlot:
+    """One stream of the block, read as :class:`~dz_control.ros.live.tap.Slot` is."""
+
+    __slots__ = ('_buf', '_off', '_taken')
+
+    def __init__(self, buf: memoryview, i: int) -> None:
+        self._buf = buf
+        self._off = _offset(i)
+        self._taken = 0
+
+    def take(self) -> bytes | None:
+        """The newest sample's CDR bytes if it was not taken yet, else ``None``."""
+        buf, off = self._buf, self._off
+        seq = _U64.unpack_from(buf, off)[0]
+        if seq == self._taken or seq & 1:
+            return None
+        n = _U32.unpack_from(buf, off + 8)[0]
+        data = bytes(buf[off + 16:off + 16 + min(n, SLOT_BYTES)])
+        if _U64.unpack_from(buf, off)[0] != seq:
+            return None  # written meanwhile: the next tick takes the newer one
+        self._taken = seq
+        return data
+
+
+class SharedView:
+    """The view's side of a :class:`SharedTaps` block: ``mode`` and ``slots`` as
+    :class:`~dz_control.ros.live.tap.LiveTaps` has them."""
+
+    def __init__(self, name: str) -> None:
+        self._shm = shared_memory.SharedMemory(name=name)
+        # The run's process owns the block: this process's resource tracker must not remove
+        # it (or warn of a leak) when this process ends.
+        resource_tracker.unregister(self._shm._name, 'shared_memory')  # type: ignore[attr-defined]
+        self._buf = self._shm.buf
+        self.slots = {t: _SharedSlot(self._buf, i) for i, t in enumerate(_TOPICS)}
+
+    @property
+    def mode(self) -> str | None:
+        """``None`` until the run attached, then ``'tap'`` or ``'dds'``."""
+        return _MODES[self._buf[0]] if self._buf[0] < len(_MODES) else None
+
+    def close(self) -> None:
+        """Detach from the block."""
+        self.slots = {}
+        self._buf = None  # type: ignore[assignment]
+        self._shm.close()

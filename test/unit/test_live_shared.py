@@ -1,0 +1,96 @@
+"""The live view's shared block (dz_control/ros/live/shared.py): what the run's taps mirror is
+what the view's process reads, each sample once, the newest at the end, and the run's mode."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+import time
+
+from dz_control.ros.live import shared
+from dz_control.ros.live.shared import MIRROR_PERIOD_NS, SharedTaps, SharedView
+from dz_plant.ros.cdr import JointStateLayout
+
+
+class _Plant:
+    joint_names = ['motor']
+    state_tap = None
+
+
+class _Controller:
+    command_tap = analysis_tap = None
+
+
+def test_mirror_is_read_once_rate_limited_and_flushed_to_the_newest():
+    taps = SharedTaps()
+    view = SharedView(taps.name)
+    try:
+        assert view.mode is None
+        plant, controller = _Plant(), _Controller()
+        taps.attach(plant, controller)
+        assert view.mode == 'tap'
+        layout = JointStateLayout(['motor'], 1, 1, 1)
+        cmd = JointStateLayout(['motor'], 0, 0, 1)
+        start = time.monotonic_ns()
+        for k in range(2000):   # a fast lockstep stream: far more than one per mirror period
+            plant.state_tap(k * 500_000, [0.001 * k], [0.5], [0.0])
+            controller.command_tap(cmd.encode(k * 500_000, effort=(0.01 * k,)))
+        elapsed = time.monotonic_ns() - start
+        first = view.slots['joint_states'].take()
+        assert first is not None and view.slots['joint_states'].take() is None   # once
+        # At most one copy per mirror period and stream (plus the first).
+        mirrored = taps._seq[0] // 2
+        assert 1 <= mirrored <= elapsed // MIRROR_PERIOD_NS + 1
+        taps.flush()   # the end of the run: the newest of each stream
+        last = view.slots['joint_states'].take()
+        assert last == layout.encode(1999 * 500_000, [0.001 * 1999], [0.5], [0.0])
+        assert view.slots['drive/command'].take() == cmd.encode(1999 * 500_000,
+                                                                effort=(0.01 * 1999,))
+        assert view.slots['controller/analysis'].take() is None   # nothing published
+        # The in-process slots still hold the newest too (the thread view reads those).
+        assert taps.slots['joint_states'].take() == last
+    finally:
+        view.close()
+        taps.close()
+
+
+def test_a_torn_read_takes_nothing_and_a_dds_run_says_so():
+    taps = SharedTaps()
+    view = SharedView(taps.name)
+    try:
+        taps.attach(None, None)
+        assert view.mode == 'dds'
+        taps._mirror(2, b'x' * 100)
+        slot = view.slots['controller/analysis']
+        off = shared._offset(2)
+        shared._U64.pack_into(taps._buf, off, taps._seq[2] + 1)   # a write under way
+        assert slot.take() is None
+        shared._U64.pack_into(taps._buf, off, taps._seq[2])
+        assert slot.take() == b'x' * 100
+        taps._mirror(2, b'y' * (shared.SLOT_BYTES + 1))   # too big: not mirrored, counted
+        assert taps._too_big == 1 and slot.take() is None
+    finally:
+        view.close()
+        taps.close()
+
+
+def test_the_block_is_read_from_another_process_and_removed_with_the_taps():
+    taps = SharedTaps()
+    taps.attach(_Plant(), _Controller())
+    taps._mirror(1, b'hello')
+    code = textwrap.dedent(f'''
+        from dz_control.ros.live.shared import SharedView
+        v = SharedView({taps.name!r})
+        print(v.mode, v.slots['drive/command'].take())
+        v.close()
+    ''')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.stdout.split() == ['tap', "b'hello'"], out.stderr
+    assert 'leaked' not in out.stderr   # the reader's tracker leaves the run's block alone
+    name = taps.name
+    taps.close()
+    gone = subprocess.run([sys.executable, '-c', f'from multiprocessing import shared_memory\n'
+                           f'shared_memory.SharedMemory(name={name!r})'],
+                          capture_output=True, text=True, timeout=60)
+    assert gone.returncode != 0 and 'FileNotFoundError' in gone.stderr
