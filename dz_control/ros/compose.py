@@ -13,6 +13,7 @@ come up, or a loop that stops advancing for ``stall_timeout_s`` seconds, raises
 """
 from __future__ import annotations
 
+import gc
 import os
 import shutil
 import tempfile
@@ -113,6 +114,19 @@ def _columns(rows: list[tuple[float, ...]], names: Sequence[str],
     for name, column in zip(names, zip(*rows)):
         samples.setdefault(name, []).extend(column)
     rows.clear()
+
+
+def _release(context: Context) -> None:
+    """Shut ``context`` down and free its DDS participant now.
+
+    The nodes of a finished in-process run sit in reference cycles, so their participant
+    (8 threads, with readers on the loop's topics) lived on until the cyclic collector ran,
+    and every later run in the process delivered each message to it too. A 30 s realtime run
+    after a 30 s lockstep run in one process faulted (on-time 0.911, jitter p99 19 ms, the
+    process at 81% CPU), and held after ``gc.collect()`` (0.9998, 543 us, 19%) (2026-12-16;
+    dz-bench's realtime section runs exactly that)."""
+    rclpy.try_shutdown(context=context)
+    gc.collect()
 
 
 def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
@@ -397,7 +411,7 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             loop.close()
         for node in nodes:
             node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        _release(context)
         shutil.rmtree(workdir, ignore_errors=True)
 
     # Keep samples 0..N-1 (the controller also answers the final state, which is not applied;
@@ -495,6 +509,6 @@ def identify_deadzone(sections: dict[str, dict[str, Any]], output: Path, *,
     finally:
         for node in nodes:
             node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        _release(context)
 
 
