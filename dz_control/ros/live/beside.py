@@ -13,6 +13,7 @@ from typing import Any
 
 from dz_control.errors import RunError
 from dz_control.ros.live.shared import SharedTaps
+from dz_control.ros.processes import stop_processes
 from dz_control.ros.live.tap import LiveTaps
 from dz_control.scenario import apply_overrides, load_scenario
 
@@ -126,13 +127,7 @@ def _start_process(port: int, model: str | None, physics: dict[str, Any], timeou
         if done[0]:
             return
         done[0] = True
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_processes([proc], timeout_s=5.0)   # SIGINT: the view cleans up and exits 0
         taps.close()
 
     if not first.startswith('serving '):
