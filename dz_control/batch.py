@@ -52,8 +52,9 @@ FIXED = ('plant.rate_hz', 'plant.model', 'plant.clock_mode', 'plant.initial_stat
          'controller.controller', 'controller.model', 'controller.inverse',
          'controller.regulated_joint')
 
-#: Runs run in parallel at once (bounds the record memory with traces: 256 runs x 20,000
-#: samples x 3 columns is 123 MB; without traces each thread reuses one record).
+#: Runs run in parallel at once with traces (bounds the record memory: 256 runs x 20,000
+#: samples x 3 columns is 123 MB); without traces each thread reuses one record and every run
+#: goes in one call.
 GROUP = 256
 
 _TRACE_KEYS = ('error', 'effort', 'voltage', 'applied_voltage', 'torque', 'reference',
@@ -180,8 +181,11 @@ def simulate_batch(plant_params: Mapping[str, Any], controller_params: Mapping[s
     diverged = np.zeros(count, dtype=bool)
     rows: dict[str, list[NDArray[np.float64]]] = {k: [] for k in _TRACE_KEYS}
     start = time.perf_counter()
-    for lo in range(0, count, GROUP):
-        group = runs[lo:lo + GROUP]
+    # Without traces only a scratch record per thread is kept: all runs go in one parallel
+    # call (groups left both threads idle while Python stacked the next group's arrays).
+    size = GROUP if traces else max(count, 1)
+    for lo in range(0, count, size):
+        group = runs[lo:lo + size]
         gone, figures, traced = _run_group(group, samples, traces)
         diverged[lo:lo + len(group)] = gone
         for j, key in enumerate(METRIC_KEYS):
@@ -226,9 +230,10 @@ def _run_group(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int, trac
     rec = np.empty((n if traces else min(n, numba.get_num_threads()), samples, width))
     done = np.zeros(n, dtype=np.int64)
     status = np.zeros(n, dtype=np.int64)
-    # The noise only enters the torque reading, which no controller reads: drawn for traces.
-    noise_rows = np.stack([sim.torque_noise(samples) if traces else np.zeros(samples)
-                           for sim, _ in runs])
+    # The noise only enters the torque reading, which no controller reads: drawn for traces
+    # (without, the kernel never reads it: one column, not 256 x 20,000 zeros a group).
+    noise_rows = (np.stack([sim.torque_noise(samples) for sim, _ in runs]) if traces
+                  else np.zeros((n, 1)))
     closed_loops(np.stack([s.c for s, _ in runs]), np.stack([s.s for s, _ in runs]),
                  np.stack([s.buf for s, _ in runs]), np.stack([l.cc for _, l in runs]),
                  np.stack([l.cs for _, l in runs]), np.stack([l.out for _, l in runs]),
