@@ -9,11 +9,10 @@ a bag and the timing are those of the real interfaces). A run never hangs: a nod
 come up, or a loop that stops advancing for ``stall_timeout_s`` seconds, raises
 :class:`~dz_control.errors.RunError`.
 
-:func:`identify_deadzone` runs the plant and the identification node (blocked-rotor sweep).
+:func:`~dz_control.ros.commission.identify_deadzone` (the commissioning sweep) is beside it.
 """
 from __future__ import annotations
 
-import gc
 import os
 import shutil
 import tempfile
@@ -37,7 +36,6 @@ from dz_control.realtime import MIN_ON_TIME_RATIO, realtime_summary
 from dz_control.ros.axes import axis_node_args
 from dz_control.ros.controller_node import ControllerNode
 from dz_control.ros.domain import check_domain
-from dz_control.ros.identify_node import IdentifyNode
 from dz_control.ros.processes import (
     ProcessLoop,
     cpu_now,
@@ -62,12 +60,13 @@ from dz_plant.errors import (
 )
 from dz_plant.limits import check_magnitudes
 from dz_plant.ros.cdr import JointStateLayout
+from dz_plant.ros.executable import release_context
 from dz_plant.ros.plant_node import PlantNode
 from dz_plant.ros.qos import STATE_QOS, stamp_to_ns
 from dz_plant.rt import last_cpu, pin_threads
 from dz_plant.signals import signals_deferred, stop_error
 
-__all__ = ['SUMMARY_KEYS', 'RunResult', 'identify_deadzone', 'parse_diagnostics',
+__all__ = ['SUMMARY_KEYS', 'RunResult', 'parse_diagnostics',
            'run_scenario', 'stop_processes', 'write_params_file']
 
 SUMMARY_KEYS = ('tracking_rmse', 'max_error', 'control_rmse', 'tv_command', 'late', 'rejected')
@@ -114,19 +113,6 @@ def _columns(rows: list[tuple[float, ...]], names: Sequence[str],
     for name, column in zip(names, zip(*rows)):
         samples.setdefault(name, []).extend(column)
     rows.clear()
-
-
-def _release(context: Context) -> None:
-    """Shut ``context`` down and free its DDS participant now.
-
-    The nodes of a finished in-process run sit in reference cycles, so their participant
-    (8 threads, with readers on the loop's topics) lived on until the cyclic collector ran,
-    and every later run in the process delivered each message to it too. A 30 s realtime run
-    after a 30 s lockstep run in one process faulted (on-time 0.911, jitter p99 19 ms, the
-    process at 81% CPU), and held after ``gc.collect()`` (0.9998, 543 us, 19%) (2026-12-16;
-    dz-bench's realtime section runs exactly that)."""
-    rclpy.try_shutdown(context=context)
-    gc.collect()
 
 
 def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
@@ -411,7 +397,7 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             loop.close()
         for node in nodes:
             node.destroy_node()
-        _release(context)
+        release_context(context)
         shutil.rmtree(workdir, ignore_errors=True)
 
     # Keep samples 0..N-1 (the controller also answers the final state, which is not applied;
@@ -462,53 +448,3 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
         summary['recording_loss'] = recording['sequence_gaps'] + recording['stamp_gaps']
     return RunResult(scenario=scenario, summary=summary, steps=steps, wall_s=wall,
                      out_dir=out_dir, samples=trimmed, failure=failure)
-
-
-def identify_deadzone(sections: dict[str, dict[str, Any]], output: Path, *,
-                      timeout_s: float = 300.0) -> Any:
-    """Commissioning: blocked-rotor sweep of the scenario's plant with the identification node.
-
-    Runs the plant (lockstep, so the sweep is exact and fast) and the identification node in
-    one process, writes the parameter file ``output`` and returns the
-    :class:`~dz_control.identification.DeadZoneFit`.
-
-    Raises:
-        RunError: the identification failed or did not finish in ``timeout_s`` (wall).
-    """
-
-
-    plant_params = dict(sections['plant'], clock_mode='lockstep', duration_s=0.0)
-    identify_params = dict(sections.get('identify', {}), output=str(output), use_sim_time=True)
-    context = Context()
-    # No rclpy signal handler: Ctrl-C is a KeyboardInterrupt that unwinds through the finally
-    # below (processes stopped, bag closed, temporary folder removed); rclpy's own handler only
-    # shut the context down and the run went on to its end.
-    rclpy.init(context=context, args=[], signal_handler_options=SignalHandlerOptions.NO)
-    nodes: list[Any] = []
-    try:
-        nodes.append(IdentifyNode(parameter_overrides=identify_params, context=context))
-        nodes.append(PlantNode(parameter_overrides=plant_params, context=context))
-        identify, plant = nodes
-        executor = SingleThreadedExecutor(context=context)
-        for node in nodes:
-            executor.add_node(node)
-        spinner = DirectSpinner(executor, hot_subscriptions(nodes, ('joint_states',
-                                                                    'drive/command')))
-        deadline = time.monotonic() + timeout_s
-
-        def check() -> None:
-            if time.monotonic() > deadline:
-                raise RunError(f'identification did not finish within {timeout_s} s')
-            if plant.error:
-                raise RunError(f'plant: {plant.error}')
-
-        spinner.spin_until(identify.finished.done, check)
-        if not identify.finished.result() or identify.fit is None:
-            raise RunError(f'identification failed: {identify.error}')
-        return identify.fit
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        _release(context)
-
-

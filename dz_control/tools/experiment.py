@@ -38,12 +38,8 @@ from dz_control.errors import report_error
 from dz_control.fileio import check_writable, write_json_atomic
 from dz_control.realtime import format_realtime
 from dz_control.ros.axes import AxisRun, run_axes, worst_exit_code
-from dz_control.ros.compose import (
-    SUMMARY_KEYS,
-    RunResult,
-    identify_deadzone,
-    run_scenario,
-)
+from dz_control.ros.commission import identify_deadzone
+from dz_control.ros.compose import SUMMARY_KEYS, RunResult, run_scenario
 from dz_control.ros.live.beside import DEFAULT_PORT, SharedTaps, start_beside
 from dz_control.runinfo import overrides as changed_parameters
 from dz_control.scenario import (

@@ -14,6 +14,7 @@ signal can stop, and the exit code.
 """
 from __future__ import annotations
 
+import gc
 import sys
 import textwrap
 from collections.abc import Callable, Mapping, Sequence
@@ -28,7 +29,8 @@ from dz_plant.errors import ParameterError
 from dz_plant.ros.dds_profile import use_profile
 from dz_plant.signals import install_stop_handlers
 
-__all__ = ['handle_help', 'help_text', 'init_ros', 'parameter_lines', 'spin_until', 'wants_help']
+__all__ = ['handle_help', 'help_text', 'init_ros', 'parameter_lines', 'release_context',
+           'spin_until', 'wants_help']
 
 _HELP_FLAGS = ('-h', '--help')
 
@@ -106,3 +108,16 @@ def handle_help(args: Sequence[str] | None, prog: str, ros_name: str, doc: str |
         return False
     print(help_text(prog, ros_name, (doc or prog).strip().split('\n')[0], specs, extra))
     return True
+
+
+def release_context(context: Context) -> None:
+    """Shut ``context`` down and free its DDS participant now.
+
+    The nodes of a finished in-process run sit in reference cycles, so their participant
+    (8 threads, with readers on the loop's topics) lived on until the cyclic collector ran,
+    and every later run in the process delivered each message to it too. A 30 s realtime run
+    after a 30 s lockstep run in one process faulted (on-time 0.911, jitter p99 19 ms, the
+    process at 81% CPU), and held after ``gc.collect()`` (0.9998, 543 us, 19%) (2026-12-16;
+    dz-bench's realtime section runs exactly that)."""
+    rclpy.try_shutdown(context=context)
+    gc.collect()

@@ -11,7 +11,7 @@ beside them:
   pendulum, printed gains, 10 s, RMSE (eq. 27) of ``e12`` and of ``u``;
 * paper 001, examples 1 and 2: the backstepping stabilizer with the time-varying dead-zone;
 * paper 002: C1-C4 on the PMSM, and C4 with the dead-zone identified on the blocked rotor by
-  the identification node (:func:`dz_control.ros.compose.identify_deadzone`);
+  the identification node (:func:`dz_control.ros.commission.identify_deadzone`);
 * robustness: C2, C4 and PDDZ on both pendulums with the inverse's dead-zone estimates off by
   -20 %..+20 %, offline with the batch engine (:mod:`dz_control.batch`, the same core
   functions as the nodes; its nominal point is checked against the lockstep run).

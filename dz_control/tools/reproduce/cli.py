@@ -23,7 +23,7 @@ import numpy as np
 from dz_control.errors import DzControlError, OutputExistsError, RunError
 from dz_control.fileio import write_json_atomic
 from dz_control.progress import Progress
-from dz_control.ros.compose import identify_deadzone
+from dz_control.ros.commission import identify_deadzone
 from dz_control.runinfo import info_from_sections
 from dz_control.scenario import load_scenario
 from dz_control.tools.reproduce.cases import CASES, ESTIMATES, IDENTIFIED, Case, case_sections
