@@ -46,12 +46,21 @@ rclpy.init()
 node = Node('rogue')
 layout = JointStateLayout(['motor'], 0, 0, 1)
 pub = []
+seen = [0]
+def on_command(data):
+    if not pub:
+        seen[0] += 1  # the loop's own commands: the rogue has published nothing yet
 def on_state(data):
     stamp = JointStateLayout.stamp_ns(data)
-    if not pub:  # created on the first state: after dz-run's domain check, as a late joiner
+    # It joins a loop that runs: once it has seen the controller command the drive (a rogue
+    # already there when the plant starts races the controller for the drive's first command,
+    # which is not what this test is about).
+    if not pub and seen[0] >= 50:
         pub.append(node.create_publisher(JointState, 'drive/command', 10))
-    if stamp >= join_ns:
+    if pub and stamp >= join_ns:
         pub[0].publish(layout.encode(stamp, effort=(volts,)))
+node.create_subscription(JointState, 'drive/command', on_command, qos_profile_sensor_data,
+                         raw=True)
 node.create_subscription(JointState, 'joint_states', on_state, qos_profile_sensor_data,
                          raw=True)
 print('rogue up', flush=True)
