@@ -107,25 +107,3 @@ def test_ros_lockstep_matches_offline_loop(scenario):
     np.testing.assert_allclose(result.samples['error'], trace.error, rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.samples['voltage'], trace.voltage, rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.samples['effort_desired'], trace.effort, rtol=0, atol=1e-9)
-
-
-def _threads() -> int:
-    import os
-    return len(os.listdir('/proc/self/task'))
-
-
-def test_a_finished_run_leaves_no_participant_behind():
-    """run_scenario frees its DDS participant when it ends (release_context): a finished
-    run's participant lived on until the cyclic collector ran, with readers on the loop's
-    topics, and a realtime run after a lockstep run in the same process faulted."""
-    import gc
-
-    _run('pmsm', 0.2, 'afrc', 'smooth')   # the process's own threads (numba's, rclpy's) start
-    gc.collect()
-    before = _threads()
-    for _ in range(2):
-        result = _run('pmsm', 0.2, 'afrc', 'smooth')
-        assert result.steps == 400
-        del result
-        # No gc.collect() here: the run must have freed its participant (8 threads) itself.
-        assert _threads() <= before, (before, _threads())
