@@ -183,7 +183,7 @@ def simulate_batch(plant_params: Mapping[str, Any], controller_params: Mapping[s
     start = time.perf_counter()
     # Without traces only a scratch record per thread is kept: all runs go in one parallel
     # call (groups left both threads idle while Python stacked the next group's arrays).
-    size = GROUP if traces else max(count, 1)
+    size = GROUP if traces else count
     for lo in range(0, count, size):
         group = runs[lo:lo + size]
         gone, figures, traced = _run_group(group, samples, traces)

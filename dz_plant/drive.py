@@ -231,7 +231,7 @@ class Histogram:
     the node's executor thread once a second, holding the GIL, and over 100,000 1-us bins its
     cumulative sum and search took about 3 ms (perf, 2026-12-16): the realtime tick thread
     waited for the GIL behind it, once a second, and a burst of ticks was late. Over 3,960 bins
-    it takes about 20 us. Above 2 ms a tick is a fault anyway; 50 us resolution there is plenty.
+    it takes about 20 us. Beyond 2 ms (over four periods late) 50 us resolution is plenty.
     """
 
     FINE_US = 2_000

@@ -118,6 +118,8 @@ def release_context(context: Context) -> None:
     and every later run in the process delivered each message to it too. A 30 s realtime run
     after a 30 s lockstep run in one process faulted (on-time 0.911, jitter p99 19 ms, the
     process at 81% CPU), and held after ``gc.collect()`` (0.9998, 543 us, 19%) (2026-12-16;
-    dz-bench's realtime section runs exactly that)."""
+    dz-bench's realtime section runs exactly that). It does not always free it: counting
+    threads run after run, the participant was sometimes still alive after the collect (16
+    threads against 8); what else holds it was not found."""
     rclpy.try_shutdown(context=context)
     gc.collect()

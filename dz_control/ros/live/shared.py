@@ -80,16 +80,18 @@ class SharedTaps(LiveTaps):
             def state_tap(stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
                           effort: Sequence[float]) -> None:
                 state_put(stamp_ns, position, velocity, effort)
-                if time.monotonic_ns() >= self._next[0]:
-                    self._mirror(0, encode((stamp_ns, position, velocity, effort)))
+                now = time.monotonic_ns()
+                if now >= self._next[0]:
+                    self._mirror(0, encode((stamp_ns, position, velocity, effort)), now)
 
             def tap(i: int) -> Any:
                 put = slots[i].put
 
                 def put_and_mirror(data: bytes) -> None:
                     put(data)
-                    if time.monotonic_ns() >= self._next[i]:
-                        self._mirror(i, data)
+                    now = time.monotonic_ns()
+                    if now >= self._next[i]:
+                        self._mirror(i, data, now)
                 return put_and_mirror
 
             plant.state_tap = state_tap
@@ -97,7 +99,7 @@ class SharedTaps(LiveTaps):
             controller.analysis_tap = tap(2)
         self._buf[0] = _MODES.index(self.mode)
 
-    def _mirror(self, i: int, data: bytes) -> None:
+    def _mirror(self, i: int, data: bytes, now_ns: int | None = None) -> None:
         n = len(data)
         if n > SLOT_BYTES:
             self._too_big += 1
@@ -110,7 +112,7 @@ class SharedTaps(LiveTaps):
         buf[off + 16:off + 16 + n] = data
         _U64.pack_into(buf, off, seq + 1)         # even: complete
         self._seq[i] = seq + 1
-        self._next[i] = time.monotonic_ns() + MIRROR_PERIOD_NS
+        self._next[i] = (time.monotonic_ns() if now_ns is None else now_ns) + MIRROR_PERIOD_NS
 
     def flush(self) -> None:
         """Mirror the newest sample of each stream (the end of a run)."""
