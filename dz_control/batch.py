@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from dz_control.config import ControlLaw, build_control_law
 from dz_control.kernels.metrics import SUMMARY
-from dz_control.kernels.loop import BASE_COLUMNS, DIVERGED, PLANT_FAILED, closed_loops
+from dz_control.kernels.loop import BASE_COLUMNS, DIVERGED, PLANT_FAILED
 from dz_control.metrics import summarize
 from dz_control.simulate import Trace, closed_loop, record_width, trace_from_record
 from dz_plant.config import build_plant
@@ -78,6 +78,8 @@ class BatchResult:
         traces: With ``traces=True``: ``t`` ``(K,)`` and ``error``, ``effort``, ``voltage``,
             ``applied_voltage``, ``torque``, ``reference`` ``(n, K)``, ``position``,
             ``velocity`` ``(n, K, n_joints)``, ``true_state`` ``(n, K, n_states)``.
+        compiled: True when every run ran in the compiled batch loop (a built-in law, or a
+            plug-in with a kernel), False when they ran run by run.
     """
 
     n: int
@@ -88,6 +90,7 @@ class BatchResult:
     samples: int
     duration_s: float
     traces: dict[str, NDArray[np.float64]] | None = None
+    compiled: bool = False
 
     @property
     def run_seconds_per_s(self) -> float:
@@ -201,7 +204,16 @@ def simulate_batch(plant_params: Mapping[str, Any], controller_params: Mapping[s
     if traces:
         trace_out = {'t': np.arange(samples) * dt, **{k: np.stack(v) for k, v in rows.items()}}
     return BatchResult(n=count, metrics=metrics, diverged=diverged, variations=var, wall_s=wall,
-                       samples=samples, duration_s=samples * dt, traces=trace_out)
+                       samples=samples, duration_s=samples * dt, traces=trace_out,
+                       compiled=_compiled_group(runs))
+
+
+def _compiled_group(runs: list[tuple[PlantSimulator, ControlLaw]]) -> bool:
+    """Whether the runs go through one compiled batch loop: every law compiled, on the same
+    kernels (:mod:`dz_control.kernels.compiled`), with blocks of one size to stack."""
+    return all(law.compiled for _, law in runs) and len(
+        {(s.c.size, s.buf.shape, law.cc.size, law.cs.size, law.out.size, law.kernels)
+         for s, law in runs}) == 1
 
 
 def _run_group(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int, traces: bool,
@@ -209,13 +221,13 @@ def _run_group(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int, trac
     """``(diverged, figures, traces)`` of a group of runs: ``(runs,)``, ``(runs,
     len(METRIC_KEYS))`` (NaN for a diverged run), and the traces when asked for.
 
-    Compiled runs run in parallel, each with the compiled loop and its figures on the same core
-    (only the error, effort and voltage are recorded unless ``traces``); runs with a controller
-    written in Python run through :func:`~dz_control.simulate.closed_loop`."""
+    Compiled runs (a built-in law, or a plug-in with a kernel) run in parallel, each with the
+    law's compiled loop and its figures on the same core (only the error, effort and voltage
+    are recorded unless ``traces``); runs with a controller written in Python run through
+    :func:`~dz_control.simulate.closed_loop`."""
     n = len(runs)
     figures = np.full((n, len(METRIC_KEYS)), np.nan)
-    if not all(law.compiled for _, law in runs) or len({(s.c.size, s.buf.shape, l.cc.size)
-                                                         for s, l in runs}) != 1:
+    if not _compiled_group(runs):
         traced = [closed_loop(sim, law, samples) for sim, law in runs]
         for i, (trace, (sim, _)) in enumerate(zip(traced, runs)):
             if not trace.diverged:
@@ -234,10 +246,10 @@ def _run_group(runs: list[tuple[PlantSimulator, ControlLaw]], samples: int, trac
     # (without, the kernel never reads it: one column, not 256 x 20,000 zeros a group).
     noise_rows = (np.stack([sim.torque_noise(samples) for sim, _ in runs]) if traces
                   else np.zeros((n, 1)))
-    closed_loops(np.stack([s.c for s, _ in runs]), np.stack([s.s for s, _ in runs]),
-                 np.stack([s.buf for s, _ in runs]), np.stack([l.cc for _, l in runs]),
-                 np.stack([l.cs for _, l in runs]), np.stack([l.out for _, l in runs]),
-                 noise_rows, rec, done, status, figures)
+    law0.kernels.loops(np.stack([s.c for s, _ in runs]), np.stack([s.s for s, _ in runs]),
+                       np.stack([s.buf for s, _ in runs]), np.stack([l.cc for _, l in runs]),
+                       np.stack([l.cs for _, l in runs]), np.stack([l.out for _, l in runs]),
+                       noise_rows, rec, done, status, figures)
     if np.any(status == PLANT_FAILED):
         raise SimulationError('plant kernel: the delay history does not hold x(t - tau)')
     traced = ([trace_from_record(sim, law, rec[i], int(done[i]), int(status[i]))

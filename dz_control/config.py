@@ -27,7 +27,9 @@ from typing import Any
 import numpy as np
 
 from dz_control.controllers import CONTROLLER_NAMES, Controller, MeasuredState, controller_class
-from dz_control.kernels.control import CONTROLLER_IDS, CS_SIZE, STATUS_LAYOUT, control_step
+from dz_control.controllers.base import CompiledController
+from dz_control.kernels.compiled import BUILTIN, CompiledLaw, compile_law
+from dz_control.kernels.control import CONTROLLER_IDS, CS_SIZE, STATUS_LAYOUT
 from dz_control.packing import new_output, pack_control, signal_names
 from dz_control.inverse import INVERSE_KINDS, DeadZoneEstimate, apply_inverse
 from dz_control.reference import MultiSine, ReferenceSample, SetPoint, make_reference
@@ -83,6 +85,12 @@ def _spec_table(controller: str, cls: type[Controller]) -> dict[str, ParamSpec]:
             0.0, 'fault when |error| of the regulated joint exceeds this; the controller then '
             'commands 0 V and publishes drive/fault, and the plant goes torque off and ends the '
             'run (0 = no limit) [rad; m for a cart]', 0.0, 1e6),
+        'capture_timeout_s': ParamSpec(
+            5.0, 'the following-error limit is armed once the loop has captured the reference '
+            '(200 samples in a row inside it) or at a plant reset; a loop still outside it this '
+            'long after its first state faults as well (a loop that never captures: a rogue '
+            'owning the drive, a law of the wrong sign). Realtime starts captured 0.5-2.3 s '
+            'after the first state, measured [s]', 0.1, 3600.0),
         'realtime_priority': ParamSpec(
             85, 'realtime executable: SCHED_FIFO priority of the loop thread, above the '
             "plant's DDS threads (84) and tick (80) on the shared CPU (0 = normal scheduling "
@@ -232,10 +240,12 @@ class ControlOutput:
 class ControlLaw:
     """Controller + inverse dead-zone + reference: measured state in, voltage out.
 
-    A built-in controller runs as one kernel call per sample
-    (:func:`dz_control.kernels.control.control_step` on :attr:`cc`, :attr:`cs`, :attr:`out`;
-    the adaptive estimates are shared with the controller object); a controller written in
-    Python (a plug-in) runs its own ``step``, with the same reference and inverse kernels.
+    A built-in controller, or a plug-in with a kernel (a
+    :class:`~dz_control.controllers.base.CompiledController`), runs as one kernel call per
+    sample (``kernels.step``, :func:`dz_control.kernels.control.control_step` for the
+    built-ins, on :attr:`cc`, :attr:`cs`, :attr:`out`; the state block is shared with the
+    controller object); a controller written in Python runs its own ``step``, with the same
+    reference and inverse kernels.
 
     Args:
         controller: The control law computing the desired effort.
@@ -257,9 +267,16 @@ class ControlLaw:
         self._k_dz = float(k_dz)
         self.reference = reference
         self.regulated_joint = int(regulated_joint)
-        #: True when the controller has a kernel (every built-in one).
-        self.compiled = controller.name in CONTROLLER_IDS and type(controller) is controller_class(
+        builtin = controller.name in CONTROLLER_IDS and type(controller) is controller_class(
             controller.name)
+        plugin = isinstance(controller, CompiledController) and type(controller).in_loop
+        #: The law's kernels (step, loop, loops; :mod:`dz_control.kernels.compiled`): the
+        #: built-ins', a plug-in's own compiled in, or None for a controller in Python.
+        self.kernels: CompiledLaw | None = (BUILTIN if builtin else
+                                             compile_law(type(controller).kernel) if plugin
+                                             else None)
+        #: True when the law runs on kernels (every built-in one, a plug-in with a kernel).
+        self.compiled = self.kernels is not None
         self._names: tuple[str, ...] = ()
         #: The compiled law's signal names, in the order of its output block.
         if self.compiled:
@@ -321,8 +338,8 @@ class ControlLaw:
             signals = self.controller.signals()
             self._names = tuple(signals)
             return [v, u, ref.position, ref.velocity, error, *map(float, signals.values())]
-        if control_step(self.cc, self.cs, float(t), position, velocity, float(dt),
-                        self.out) & STATUS_LAYOUT:
+        if self.kernels.step(self.cc, self.cs, float(t), position, velocity, float(dt),
+                             self.out) & STATUS_LAYOUT:
             raise ParameterError(f'controller {self.controller.name}: the measurement has '
                                  f'{len(position)} positions, fewer than the law reads')
         return self.out.tolist()

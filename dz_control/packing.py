@@ -13,6 +13,7 @@ controller classes, so that those may call the kernels).
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -23,14 +24,15 @@ from dz_control.kernels import pd as kp
 from dz_control.kernels.control import (CC_CONTROLLER, CC_GAINS, CC_HEADER, CC_INV, CC_INVERSE,
                                         CC_NGAINS, CC_NPOS, CC_NSIG, CC_NVEL, CC_REF,
                                         CC_REGULATED, CONTROLLER_IDS, CS_SIZE, OUT_HEADER,
-                                        control_reset)
+                                        PLUGIN, control_reset)
 from dz_control.kernels.inverse import INVERSE_IDS, I_SIZE
 from dz_control.reference import reference_block
 from dz_plant.errors import ParameterError
 from dz_plant.kernels.pendulum import CART, CART_PARAMS, FURUTA, FURUTA_PARAMS
 
 __all__ = ['adaptive_block', 'backstepping_block', 'controller_block', 'inverse_block',
-           'new_output', 'pack_control', 'pd_block', 'reset_state', 'signal_names']
+           'new_output', 'pack_control', 'params_block', 'pd_block', 'reset_state',
+           'signal_names']
 
 _PENDULUMS = {'cart_pendulum': (CART, CART_PARAMS), 'furuta': (FURUTA, FURUTA_PARAMS)}
 _F64 = NDArray[np.float64]
@@ -93,8 +95,22 @@ def adaptive_block(params: Any, joint: int, fuzzy: bool) -> _F64:
     return g
 
 
+def params_block(params: Any) -> _F64:
+    """The fields of a gains dataclass in their order as float64, tuples flattened (the
+    default gains block of a plug-in's kernel)."""
+    values: list[float] = []
+    for f in dataclasses.fields(params):
+        v = getattr(params, f.name)
+        values.extend(v if isinstance(v, tuple) else (v,))
+    return np.array(values, dtype=float)
+
+
 def controller_block(controller: Any) -> tuple[int, _F64, int, int]:
-    """``(id, gains block, positions read, velocities read)`` of a controller object."""
+    """``(id, gains block, positions read, velocities read)`` of a controller object: a
+    built-in, or a plug-in with a kernel (``CompiledController``, read by attribute)."""
+    if getattr(controller, 'kernel', None) is not None:
+        n = int(controller.joints_read)
+        return PLUGIN, np.ascontiguousarray(controller.gains_block, dtype=float), n, n
     name = controller.name
     if name not in CONTROLLER_IDS:
         raise ParameterError(f'no kernel for controller {name!r}')
@@ -110,6 +126,8 @@ def controller_block(controller: Any) -> tuple[int, _F64, int, int]:
 
 def signal_names(controller: Any) -> tuple[str, ...]:
     """The names of ``out[OUT_HEADER:]``, in the order of the controller's ``signals()``."""
+    if getattr(controller, 'kernel', None) is not None:
+        return tuple(controller.signal_names)
     name = controller.name
     if name in ('pd_gravity', 'pddz'):
         return kp.SIGNALS

@@ -17,7 +17,6 @@ from numpy.typing import NDArray
 
 from dz_control.config import ControlLaw, build_control_law
 from dz_control.kernels.loop import DIVERGED, PLANT_FAILED, columns
-from dz_control.kernels.loop import closed_loop as loop_kernel
 from dz_plant.config import build_plant
 from dz_plant.errors import SimulationError
 from dz_plant.simulator import PlantSimulator
@@ -66,9 +65,10 @@ class Trace:
 def closed_loop(sim: PlantSimulator, law: ControlLaw, samples: int) -> Trace:
     """Run ``samples`` samples of the closed loop from the simulator's current state.
 
-    A built-in law runs compiled (:func:`dz_control.kernels.loop.closed_loop`, one call for
-    the whole run); a controller written in Python runs sample by sample here, on the same
-    plant kernel.
+    A compiled law (a built-in, or a plug-in with a kernel) runs in its compiled loop
+    (``law.kernels.loop``, :func:`dz_control.kernels.loop.closed_loop` for the built-ins, one
+    call for the whole run); a controller written in Python runs sample by sample here, on the
+    same plant kernel.
 
     Args:
         sim: The plant (advanced in place).
@@ -119,8 +119,8 @@ def closed_loop(sim: PlantSimulator, law: ControlLaw, samples: int) -> Trace:
 def _compiled(sim: PlantSimulator, law: ControlLaw, samples: int) -> Trace:
     rec = np.empty((samples, record_width(sim, law)))
     c, s, buf = sim.kernel_arrays()
-    done, status = loop_kernel(c, s, buf, law.cc, law.cs, law.out, sim.torque_noise(samples),
-                               rec)
+    done, status = law.kernels.loop(c, s, buf, law.cc, law.cs, law.out,
+                                    sim.torque_noise(samples), rec)
     return trace_from_record(sim, law, rec, done, status)
 
 

@@ -9,7 +9,7 @@ blocks are flat and dispatch is by integer id):
 
 * ``cc`` (constants), float64: a header of :data:`CC_HEADER` entries (offsets ``CC_*``)::
 
-      CC_CONTROLLER  controller id (CONTROLLER_IDS)
+      CC_CONTROLLER  controller id (CONTROLLER_IDS; PLUGIN for a plug-in's compiled law)
       CC_INVERSE     inverse id (dz_control.kernels.inverse.INVERSE_IDS)
       CC_REGULATED   joint the error is formed on (ControlLaw.regulated_joint)
       CC_NPOS        positions the law reads (position must be at least this long)
@@ -17,13 +17,15 @@ blocks are flat and dispatch is by integer id):
       CC_NSIG        number of controller signals
       CC_REF         offset of the reference block (dz_control.kernels.reference)
       CC_INV         offset of the inverse block (dz_control.kernels.inverse)
-      CC_GAINS       offset of the controller's gains block (pd, backstepping or adaptive)
+      CC_GAINS       offset of the controller's gains block (pd, backstepping, adaptive or
+                     a plug-in's own, dz_control.controllers.base.CompiledController)
       CC_NGAINS      its length
 
   then the three blocks at the offsets the header gives;
-* ``cs`` (state), float64, shape ``(CS_SIZE,)``: the adaptive laws' state block
+* ``cs`` (state), float64, shape ``(CS_SIZE,)`` or longer: the adaptive laws' state block
   (``theta_hat`` (3), ``lambda_hat``, a work area of 7; :mod:`dz_control.kernels.adaptive`);
-  unused (zeros) by the stateless laws;
+  unused (zeros) by the stateless laws; a plug-in's state in its own layout (at least
+  ``CS_SIZE`` long);
 * ``out``, float64, shape ``(OUT_HEADER + n_signals,)``: ``[voltage (V), effort u (N m or N),
   x_d, x_d', error]``, then the controller's signals in the order its ``signals()`` dict
   lists them (:func:`dz_control.packing.signal_names`).
@@ -48,12 +50,15 @@ from dz_control.kernels.pd import pd_step
 from dz_control.kernels.reference import reference_sample
 from dz_plant.kernels.jit import inline_kernel, kernel
 
-__all__ = ['AFRC', 'ARC', 'BACKSTEPPING', 'CC_HEADER', 'CONTROLLER_IDS', 'CS_SIZE', 'OUT_HEADER',
-           'PDDZ', 'PD_GRAVITY', 'STATUS_EFFORT', 'STATUS_LAYOUT', 'STATUS_OK', 'STATUS_STATE',
-           'control_reset', 'control_sample', 'control_step', 'layout_ok']
+__all__ = ['AFRC', 'ARC', 'BACKSTEPPING', 'CC_HEADER', 'CONTROLLER_IDS', 'CS_SIZE', 'LAW_IDS',
+           'OUT_HEADER', 'PDDZ', 'PD_GRAVITY', 'PLUGIN', 'STATUS_EFFORT', 'STATUS_LAYOUT',
+           'STATUS_OK', 'STATUS_STATE', 'builtin_effort', 'control_reset', 'control_sample',
+           'control_step', 'law_effort', 'layout_ok']
 
 #: Controller ids (the ``controller`` parameter).
 PD_GRAVITY, PDDZ, BACKSTEPPING, ARC, AFRC = range(1, 6)
+#: The id of a plug-in's compiled law (one per compiled loop: :mod:`dz_control.kernels.compiled`).
+PLUGIN = 6
 CONTROLLER_IDS = {'pd_gravity': PD_GRAVITY, 'pddz': PDDZ, 'backstepping': BACKSTEPPING,
                   'arc': ARC, 'afrc': AFRC}
 # -- constants header -----------------------------------------------------------------------
@@ -80,7 +85,8 @@ def layout_ok(cc: np.ndarray, cs: np.ndarray, position: np.ndarray, velocity: np
         return False
     ctrl = int(cc[CC_CONTROLLER])
     inv = int(cc[CC_INVERSE])
-    if ctrl < PD_GRAVITY or ctrl > AFRC or inv < 0 or inv > SMOOTH:
+    lo, hi = LAW_IDS
+    if ctrl < lo or ctrl > hi or inv < 0 or inv > SMOOTH:
         return False
     return (position.shape[0] >= int(cc[CC_NPOS]) and velocity.shape[0] >= int(cc[CC_NVEL])
             and out.shape[0] >= OUT_HEADER + int(cc[CC_NSIG])
@@ -122,18 +128,14 @@ def control_step(cc: np.ndarray, cs: np.ndarray, t: float, position: np.ndarray,
 
 
 @inline_kernel
-def control_sample(cc: np.ndarray, cs: np.ndarray, t: float, position: np.ndarray,
-                   velocity: np.ndarray, dt: float, out: np.ndarray) -> int:
-    """:func:`control_step` on blocks already checked by :func:`layout_ok`: the compiled loop
-    checks once per run, not per sample (the check is a call with five arrays; its share was
-    not measured alone: the layout check and the plant's scalar path together took the closed
-    loop from 980 to 830 ns per sample)."""
-    o = int(cc[CC_REF])
-    x_d, xd_dot, xd_ddot = reference_sample(cc[o:], t)
+def builtin_effort(cc: np.ndarray, g: np.ndarray, cs: np.ndarray, t: float,
+                   position: np.ndarray, velocity: np.ndarray, x_d: float, xd_dot: float,
+                   xd_ddot: float, dt: float, sig: np.ndarray) -> tuple[float, int]:
+    """The effort ``u`` (N m or N) of the built-in law ``cc[CC_CONTROLLER]`` on its gains
+    block ``g``, its signals written to ``sig``, and :data:`STATUS_STATE` when an adaptive
+    estimate is not finite (else :data:`STATUS_OK`): the :data:`law_effort` of the built-in
+    laws."""
     ctrl = int(cc[CC_CONTROLLER])
-    o = int(cc[CC_GAINS])
-    g = cc[o:o + int(cc[CC_NGAINS])]
-    sig = out[OUT_HEADER:]
     status = STATUS_OK
     if ctrl == PD_GRAVITY or ctrl == PDDZ:
         u = pd_step(g, position, velocity, x_d, xd_dot, sig)
@@ -147,6 +149,28 @@ def control_sample(cc: np.ndarray, cs: np.ndarray, t: float, position: np.ndarra
                 status |= STATUS_STATE
         if not math.isfinite(cs[AS_LAMBDA]):
             status |= STATUS_STATE
+    return u, status
+
+
+#: The law :func:`control_sample` calls and the controller ids :func:`layout_ok` accepts: the
+#: built-in ones here; :func:`dz_control.kernels.compiled.compile_law` compiles copies of
+#: these kernels with a plug-in's law bound instead (the one reference, inverse and loop).
+law_effort = builtin_effort
+LAW_IDS = (PD_GRAVITY, AFRC)
+
+
+@inline_kernel
+def control_sample(cc: np.ndarray, cs: np.ndarray, t: float, position: np.ndarray,
+                   velocity: np.ndarray, dt: float, out: np.ndarray) -> int:
+    """:func:`control_step` on blocks already checked by :func:`layout_ok`: the compiled loop
+    checks once per run, not per sample (the check is a call with five arrays; its share was
+    not measured alone: the layout check and the plant's scalar path together took the closed
+    loop from 980 to 830 ns per sample)."""
+    o = int(cc[CC_REF])
+    x_d, xd_dot, xd_ddot = reference_sample(cc[o:], t)
+    o = int(cc[CC_GAINS])
+    u, status = law_effort(cc, cc[o:o + int(cc[CC_NGAINS])], cs, t, position, velocity, x_d,
+                           xd_dot, xd_ddot, dt, out[OUT_HEADER:])
     o = int(cc[CC_INV])
     v = apply_inverse_block(int(cc[CC_INVERSE]), u, cc[o:o + I_SIZE])
     if not (math.isfinite(u) and math.isfinite(v)):

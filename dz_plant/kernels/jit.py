@@ -23,13 +23,14 @@ from __future__ import annotations
 
 import hashlib
 import os
+import types
 import warnings
 from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
 from typing import Any, TypeVar
 
-__all__ = ['CACHE_DIR', 'inline_kernel', 'kernel', 'lazy_ufunc', 'parallel_kernel']
+__all__ = ['CACHE_DIR', 'inline_kernel', 'kernel', 'lazy_ufunc', 'parallel_kernel', 'rebound']
 
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 F = TypeVar('F', bound=Callable[..., Any])
@@ -92,6 +93,35 @@ def parallel_kernel(fn: F) -> F:
     """:func:`kernel` whose ``numba.prange`` loops run on the machine's cores (the batch
     engine's loop over runs)."""
     return numba.njit(cache=True, nogil=True, error_model='numpy', parallel=True)(fn)
+
+
+def rebound(fn: Any, options: dict[str, Any] | None = None, **names: Any) -> Any:
+    """A copy of the kernel ``fn`` whose global ``names`` are bound to other objects (kernels
+    for the functions it calls), compiled with ``fn``'s options (or ``options``), *not* cached.
+
+    How one kernel's code serves several laws: the copy runs ``fn``'s very bytecode, only the
+    names it looks up differ (:func:`dz_control.kernels.compiled.compile_law`). Not a closure,
+    and not on disk, because numba 0.68 cannot cache either correctly: a closure's cache key
+    hashes its cells, and a captured dispatcher pickles with a per-process uuid (numba issues
+    #2065, #6264, open), so every process compiled it again (measured here: a new ``.nbc``
+    file per run, 3 of 3); a copy differing only in its globals has the same key as ``fn``
+    (the key is the bytecode and the cells), so its cached code would be ``fn``'s. ``fn``
+    itself stays cached as it was.
+
+    Args:
+        fn: A numba dispatcher (its ``py_func`` is copied) or a plain function.
+        options: numba ``njit`` options; default ``fn``'s (``nogil``, ``error_model``,
+            ``inline``, ``parallel``).
+        names: Global name -> the object the copy sees under it.
+    """
+    py = getattr(fn, 'py_func', fn)
+    copy = types.FunctionType(py.__code__, {**py.__globals__, **names}, py.__name__,
+                              py.__defaults__, py.__closure__)
+    copy.__qualname__, copy.__doc__ = py.__qualname__, py.__doc__
+    if options is None:
+        options = {k: v for k, v in getattr(fn, 'targetoptions', {}).items()
+                   if k in ('nogil', 'error_model', 'inline', 'parallel')}
+    return numba.njit(cache=False, **options)(copy)
 
 
 def lazy_ufunc(signatures: list[str]) -> Callable[[F], Callable[..., Any]]:

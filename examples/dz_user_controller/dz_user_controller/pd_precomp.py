@@ -12,18 +12,30 @@ the command is continuous and a zero demand stays zero. Run it with ``inverse: n
 volts are ``u / m``; the pre-compensator is then the whole compensation) or with the package's
 inverses on top to compare.
 
-It is plain Python: the controller node, the offline loop and the sweeps call :meth:`step` once
-per sample (see dz_servo's ``docs/PLUGINS.md`` for what that costs).
+The law is one numba kernel, :func:`pd_precomp_law`, written once: dz_servo compiles it into
+its sample, loop and batch engine (a :class:`~dz_control.controllers.base.CompiledController`),
+and :meth:`step` calls it from Python. :class:`PDPrecompStepwise` is the same law kept out of
+the compiled loop, run through ``step`` sample by sample as a plug-in in plain Python is (see
+dz_servo's ``docs/PLUGINS.md`` for what each path costs).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-from dz_control.controllers import Controller, MeasuredState
-from dz_control.reference import ReferenceSample
+import numpy as np
+from numpy.typing import NDArray
 
-__all__ = ['PDPrecomp', 'PDPrecompGains']
+from dz_control.controllers.base import CompiledController
+from dz_control.packing import params_block
+from dz_plant.kernels.jit import kernel
+
+__all__ = ['PDPrecomp', 'PDPrecompGains', 'PDPrecompStepwise', 'pd_precomp_law']
+
+#: Gains block: the joint, then the fields of PDPrecompGains in their order.
+G_JOINT, G_KP, G_KI, G_KD, G_KFF, G_BCOMP, G_BAND, G_ILIM = range(8)
+#: State block: the error integral (rad s).
+S_INTEGRAL = 0
 
 
 def _gain(default: float, doc: str, lo: float = 0.0, hi: float | None = None) -> Any:
@@ -51,31 +63,47 @@ class PDPrecompGains:
                                   0.0, 1e3)
 
 
-class PDPrecomp(Controller):
+@kernel
+def pd_precomp_law(g: np.ndarray, cs: np.ndarray, t: float, position: np.ndarray,
+                   velocity: np.ndarray, x_d: float, xd_dot: float, xd_ddot: float, dt: float,
+                   sig: np.ndarray) -> float:
+    """Desired effort ``u`` (N m) of one sample (module docstring) on the gains block ``g``
+    (:data:`G_JOINT` ...), advancing the integral ``cs[S_INTEGRAL]`` (rad s) over ``dt`` (s);
+    writes ``u_pid``, ``u_comp`` (N m) and the integral to ``sig``."""
+    j = int(g[G_JOINT])
+    e = position[j] - x_d
+    e_rate = velocity[j] - xd_dot
+    limit = g[G_ILIM]
+    cs[S_INTEGRAL] = min(max(cs[S_INTEGRAL] + e * dt, -limit), limit)
+    accel = xd_ddot if xd_ddot == xd_ddot else 0.0  # NaN: no acceleration given
+    u_pid = -g[G_KP] * e - g[G_KI] * cs[S_INTEGRAL] - g[G_KD] * e_rate + g[G_KFF] * accel
+    u_comp = g[G_BCOMP] * min(max(u_pid / g[G_BAND], -1.0), 1.0)
+    sig[0] = u_pid
+    sig[1] = u_comp
+    sig[2] = cs[S_INTEGRAL]
+    return u_pid + u_comp
+
+
+class PDPrecomp(CompiledController):
     """PID position loop + dead-zone pre-compensator (module docstring) on the nominal model's
     actuated joint (joint 0 without a model)."""
 
     name: ClassVar[str] = 'pd_precomp'
     params_type: ClassVar[type] = PDPrecompGains
+    kernel: ClassVar[Any] = pd_precomp_law
+    #: ``u_pid`` and ``u_comp`` (N m) and the error integral (rad s) of the last step.
+    signal_names: ClassVar[tuple[str, ...]] = ('u_pid', 'u_comp', 'integral')
+    state_size: ClassVar[int] = 1
 
-    def reset(self) -> None:
-        """Clear the error integral and the last signals."""
-        self._integral = 0.0
-        self._signals: dict[str, float] = {}
+    @property
+    def gains_block(self) -> NDArray[np.float64]:
+        """``[joint, k_p, k_i, k_d, k_ff, b_comp, band, integral_limit]``."""
+        return np.concatenate([[self.joints_read - 1.0], params_block(self.params)])
 
-    def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> float:
-        """Desired effort ``u`` (N m) for one sample of period ``dt`` (s)."""
-        g = self.params
-        joint = self.model.actuated_joint if self.model is not None else 0
-        e = float(state.position[joint]) - ref.position
-        e_rate = float(state.velocity[joint]) - ref.velocity
-        self._integral = min(max(self._integral + e * dt, -g.integral_limit), g.integral_limit)
-        accel = ref.acceleration if ref.acceleration == ref.acceleration else 0.0  # NaN: none
-        u_pid = -g.k_p * e - g.k_i * self._integral - g.k_d * e_rate + g.k_ff * accel
-        u_comp = g.b_comp * min(max(u_pid / g.band, -1.0), 1.0)
-        self._signals = {'u_pid': u_pid, 'u_comp': u_comp, 'integral': self._integral}
-        return u_pid + u_comp
 
-    def signals(self) -> dict[str, float]:
-        """``u_pid`` and ``u_comp`` (N m) and the error integral (rad s) of the last step."""
-        return dict(self._signals)
+class PDPrecompStepwise(PDPrecomp):
+    """:class:`PDPrecomp` kept out of the compiled loop: ``step`` per sample, the path of a
+    plug-in written in plain Python (to measure and test that path with the same law)."""
+
+    name: ClassVar[str] = 'pd_precomp_stepwise'
+    in_loop: ClassVar[bool] = False
