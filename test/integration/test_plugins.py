@@ -9,6 +9,7 @@ the controller ``pd_precomp`` and the model ``rigid_rotor``.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import subprocess
@@ -30,6 +31,8 @@ from dz_plant.models import MODELS, model_class
 ROOT = Path(__file__).resolve().parents[2]
 ROTOR = ROOT / 'examples' / 'dz_user_controller' / 'rigid_rotor.yaml'
 BY_CLASS = 'dz_user_controller.pd_precomp:PDPrecomp'
+#: The same law kept out of the compiled loop: step per sample, the plain-Python path.
+STEPWISE = 'dz_user_controller.pd_precomp:PDPrecompStepwise'
 MODEL_BY_CLASS = 'dz_user_controller.rotor:RigidRotor'
 _UNIT = re.compile(r'\S.*\[[^\[\]]+\]$', re.S)
 
@@ -174,14 +177,15 @@ def test_dz_run_lockstep_runs_the_plugins(tmp_path: Path, args: tuple[str, ...])
 
 @pytest.mark.realtime
 def test_dz_run_realtime_runs_a_python_plugin(tmp_path: Path) -> None:
-    """The plug-in in the realtime controller process (wall-clock 2 kHz, its own process):
-    it runs and tracks; held or not is the host's (exit 5 on a loaded machine is allowed)."""
+    """The plug-in's per-sample Python path in the realtime controller process (wall-clock
+    2 kHz, its own process): it runs and tracks; held or not is the host's (exit 5 on a loaded
+    machine is allowed)."""
     out = tmp_path / 'summary.json'
-    got = _dz_run('pmsm', '--controller', BY_CLASS, '--inverse', 'none', '--clock-mode',
+    got = _dz_run('pmsm', '--controller', STEPWISE, '--inverse', 'none', '--clock-mode',
                   'realtime', '--duration', '2', '--no-record', '--json', str(out))
     assert got.returncode in (0, 5), got.stderr[-2000:]
     summary = json.loads(out.read_text())
-    assert summary['controller'] == BY_CLASS and summary['clock_mode'] == 'realtime'
+    assert summary['controller'] == STEPWISE and summary['clock_mode'] == 'realtime'
     assert summary['tracking_rmse'] < 5e-3
 
 
@@ -196,8 +200,8 @@ def test_dz_run_bad_plugin_names_exit_2_without_a_traceback(name: str, message: 
     assert message in got.stderr and 'Traceback' not in got.stderr
 
 
-@pytest.mark.parametrize('name', ['pd_precomp', BY_CLASS])
-def test_sweep_runs_a_plugin_run_by_run(tmp_path: Path, name: str) -> None:
+@pytest.mark.parametrize('name', ['pd_precomp', BY_CLASS, STEPWISE])
+def test_sweep_runs_a_plugin(tmp_path: Path, name: str) -> None:
     out = tmp_path / f'{name.replace(":", "_")}.json'
     got = _dz_run('sweep', 'pmsm', '-n', '3', '--duration', '0.25', '--controller', name,
                   '--inverse', 'none', '--json', str(out), timeout=120)
@@ -205,12 +209,81 @@ def test_sweep_runs_a_plugin_run_by_run(tmp_path: Path, name: str) -> None:
     data = json.loads(out.read_text())
     rmse = data['runs']['metrics']['tracking_rmse']
     assert len(rmse) == 3 and all(0 < v < 5e-3 for v in rmse)
-    # The batch engine's run-by-run path gives each run's single-run figures.
+    # The batch engine (compiled or run by run) gives each run's single-run figures.
     from dz_control.sweep import Distribution, sweep
     sections = api.scenario('pmsm', controller=name, inverse='none')
     again = sweep(sections, {k: Distribution('rel', -0.2, 0.2) for k in data['distributions']},
                   3, 0, duration_s=0.25)
     np.testing.assert_allclose(again.metrics['tracking_rmse'], rmse, rtol=1e-12)
+
+
+# -- a plug-in's own kernel: compiled into the loops, the same figures as its step -----------
+
+def _batch(controller: str, traces: bool = False) -> Any:
+    from dz_control.batch import simulate_batch
+    sections = api.scenario('pmsm', controller=controller, inverse='none')
+    return simulate_batch(sections['plant'], sections['controller'], 0.25, traces=traces,
+                          variations={'controller.gains.k_p': [300.0, 400.0, 500.0]})
+
+
+def test_a_plugin_with_a_kernel_runs_in_the_compiled_batch_engine() -> None:
+    """pd_precomp runs in the parallel batch loop (BatchResult.compiled), its stepwise twin
+    run by run, and both give the same figures and traces bit for bit: the same kernel, and
+    the reference, inverse and figures are kernels the NumPy code agrees with bit for bit
+    (test_kernel_agreement.py)."""
+    from dz_control.batch import METRIC_KEYS
+    compiled, stepwise = _batch('pd_precomp', True), _batch(STEPWISE, True)
+    assert compiled.compiled and not stepwise.compiled
+    for key in METRIC_KEYS:
+        np.testing.assert_array_equal(compiled.metrics[key], stepwise.metrics[key])
+    for key in ('voltage', 'effort', 'error', 'true_state'):
+        np.testing.assert_array_equal(compiled.traces[key], stepwise.traces[key])
+    assert not compiled.diverged.any()
+    assert np.all(compiled.metrics['tracking_rmse'] < 5e-3)
+    figures = _batch('pd_precomp')           # without traces: the per-thread scratch record
+    assert figures.compiled
+    np.testing.assert_array_equal(figures.metrics['tracking_rmse'],
+                                  compiled.metrics['tracking_rmse'])
+
+
+def test_a_plugin_kernel_offline_and_per_sample_equals_its_step() -> None:
+    from dz_control.config import build_control_law
+    from dz_control.kernels.compiled import BUILTIN, compile_law
+    from dz_user_controller.pd_precomp import PDPrecomp, pd_precomp_law
+    runs = {name: api.simulate(api.scenario('pmsm', controller=name, inverse='none'), 0.5)
+            for name in ('pd_precomp', STEPWISE)}
+    a, b = runs.values()
+    for key in ('voltage', 'effort', 'error', 'reference', 'true_state', 'torque'):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+    assert set(a.signals) == set(b.signals) == {'u_pid', 'u_comp', 'integral'}
+    for key in a.signals:
+        np.testing.assert_array_equal(a.signals[key], b.signals[key])
+    # The node's sample (compute_values) through the compiled step, and through step.
+    laws = [build_control_law({'controller': n, 'inverse': 'none'})[0]
+            for n in ('pd_precomp', STEPWISE)]
+    assert laws[0].compiled and laws[0].kernels is compile_law(pd_precomp_law)
+    assert laws[0].kernels is not BUILTIN and not laws[1].compiled
+    assert isinstance(laws[0].controller, PDPrecomp)
+    for k in range(20):
+        t, pos, vel = k * 5e-4, np.array([0.01 * k]), np.array([-0.2 + 0.03 * k])
+        assert laws[0].compute_values(t, pos, vel, 5e-4) == laws[1].compute_values(
+            t, pos, vel, 5e-4)
+    assert laws[0].signals() == laws[1].signals()
+    with pytest.raises(ParameterError, match='fewer than the law reads'):
+        laws[0].compute_values(0.0, np.zeros(0), np.zeros(0), 5e-4)
+
+
+def test_a_plugin_kernel_keeps_live_gains_and_resets() -> None:
+    from dz_control.config import build_control_law
+    law, _ = build_control_law({'controller': 'pd_precomp', 'inverse': 'none'})
+    pos, vel = np.array([0.02]), np.array([0.0])
+    law.compute_values(0.0, pos, vel, 5e-4)
+    assert law.cs[0] == pytest.approx(0.02 * 5e-4) and law.controller.state is law.cs
+    first = law.compute_values(5e-4, pos, vel, 5e-4)[5]      # u_pid
+    law.set_gains(dataclasses.replace(law.controller.params, k_p=100.0))
+    assert law.compute_values(1e-3, pos, vel, 5e-4)[5] != first
+    law.reset()
+    assert law.cs[0] == 0.0
 
 
 # -- compare and the Python API ---------------------------------------------------------------

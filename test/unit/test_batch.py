@@ -153,7 +153,7 @@ def test_every_controller_runs_in_a_batch() -> None:
                            traces=True)
     single = simulate(plant, {**ctrl, 'gains.theta': 0.5}, 0.05)
     np.testing.assert_array_equal(batch.traces['voltage'][1], single.voltage)
-    assert not batch.diverged.any()
+    assert not batch.diverged.any() and batch.compiled   # a built-in: the parallel loop
 
 
 # -- Monte Carlo -----------------------------------------------------------------------------
