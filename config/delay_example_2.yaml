@@ -28,6 +28,9 @@
     cpu: -1                      # the last CPU, shared with the controller (-2 = no pinning)
     spin_margin_us: 50.0         # sleep to 50 us before each deadline, then spin (us of CPU)
     keep_awake: true             # hold /dev/cpu_dma_latency at 0: the CPU polls, never idles
+    commander: ''                # the drive/command node that may own the drive ('' = first
+                                 # come; dz-run names its controller, a manual setup sets
+                                 # controller): dz_plant/ros/commander.py
     joint_prefix: ''
     # True dead-zone: m = 1, b_r(t) = 0.5 + sin t, b_l(t) = 0.5 - sin t (the band moves and
     # stays 1 wide, b_r < 0 for part of the period). b_p = b_r, b_n = -b_l = -0.5 + sin t.
@@ -71,6 +74,8 @@
     clock_mode: lockstep         # dz-run sets the plant's: realtime reads the newest state only
     following_error_limit: 5.0   # state units: 10x the initial error 0.5 (the paper's examples converge
                                  # from there); beyond it the loop is diverging
+    capture_timeout_s: 5.0       # s: a loop that never captures the reference faults after this
+                                 # (realtime captured 0.5-2.3 s after its first state, measured)
     busy_poll_s: 0.002           # lockstep executable: poll between states; realtime always blocks
     realtime_priority: 85        # realtime executable: loop thread, above the plant's threads
     dds_priority: 90             # realtime executable: every other thread of the controller

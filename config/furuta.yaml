@@ -30,6 +30,9 @@
     cpu: -1                      # the last CPU, shared with the controller (-2 = no pinning)
     spin_margin_us: 50.0         # sleep to 50 us before each deadline, then spin (us of CPU)
     keep_awake: true             # hold /dev/cpu_dma_latency at 0: the CPU polls, never idles
+    commander: ''                # the drive/command node that may own the drive ('' = first
+                                 # come; dz-run names its controller, a manual setup sets
+                                 # controller): dz_plant/ros/commander.py
     # True dead-zone of the amplifier (not in the paper). v stays a voltage: an amplifier gain of
     # about 5 N m/V maps the +-10 V DAC to +-50 N m, covering the printed gains' largest demand
     # (PD: K_p * 0.1 rad = 40 N m at t = 0, i.e. v = -9 V), so the rig's DAC limits are kept and
@@ -85,6 +88,8 @@
     clock_mode: lockstep         # dz-run sets the plant's: realtime reads the newest state only
     following_error_limit: 1.0   # rad of the pendulum: 10x the initial error 0.1 rad; past 1 rad (57 deg) it
                                  # has fallen, and the drive faults
+    capture_timeout_s: 5.0       # s: a loop that never captures the reference faults after this
+                                 # (realtime captured 0.5-2.3 s after its first state, measured)
     busy_poll_s: 0.002           # lockstep executable: poll between states; realtime always blocks
     realtime_priority: 85        # realtime executable: loop thread, above the plant's threads
     dds_priority: 90             # realtime executable: every other thread of the controller

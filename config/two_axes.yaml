@@ -36,6 +36,9 @@
     cpu: -1                      # the last CPU, shared with the controller (-2 = no pinning)
     spin_margin_us: 50.0         # sleep to 50 us before each deadline, then spin (us of CPU)
     keep_awake: true             # hold /dev/cpu_dma_latency at 0: the CPU polls, never idles
+    commander: ''                # the drive/command node that may own the drive ('' = first
+                                 # come; dz-run names its controller, a manual setup sets
+                                 # controller): dz_plant/ros/commander.py
     # True dead-zone of the amplifier input: paper 002 section 4.2 identified values.
     deadzone.m_p: 36.65          # N m/V
     deadzone.b_p: 0.082          # V
@@ -91,6 +94,8 @@
     following_error_limit: 0.05  # rad: 400x the worst max |e| of the paper runs (7.4e-5 C4,
                                  # 1.2e-4 C1); a realtime loop that cannot keep up faults
                                  # within ms instead of diverging (it reached ~100 rad before)
+    capture_timeout_s: 5.0       # s: a loop that never captures the reference faults after this
+                                 # (realtime captured 0.5-2.3 s after its first state, measured)
     busy_poll_s: 0.002           # lockstep executable: poll between states; realtime always blocks
     realtime_priority: 85        # realtime executable: loop thread, above the plant's threads
     dds_priority: 90             # realtime executable: every other thread of the controller

@@ -131,6 +131,11 @@ def _top_level_specs() -> dict[str, ParamSpec]:
         'keep_awake': ParamSpec(
             True, 'realtime executable: hold /dev/cpu_dma_latency at 0 us while running, so '
             'the CPU polls instead of idling between ticks (see dz_plant/rt.py) [unitless]'),
+        'commander': ParamSpec(
+            '', 'the node whose drive/command publishers may own the drive (relative to the '
+            "plant's namespace, e.g. controller, or absolute); '' = the first publisher whose "
+            'valid command is applied (dz-run names its controller); see '
+            'dz_plant/ros/commander.py [unitless]'),
         'min_subscribers': ParamSpec(
             1, 'start only once joint_states has this many subscribers (e.g. controller + '
             'recorder = 2, so a bag holds state 0) [unitless]', 1, 64),

@@ -8,7 +8,8 @@ goes off, and how late the loop runs.
   keeps the drive's **owner**: the first publisher whose valid command is applied; commands of
   any other publisher are counted foreign and never applied, until the owner has sent no
   applied command for ``command_timeout_s`` (then ownership is released and the next applied
-  command names the new owner).
+  command names the new owner). With a named commander (the plant's ``commander`` parameter,
+  :attr:`CommandGate.allowed`) only that node's publishers may own it: first come among them.
 * :class:`Watchdog`: torque off after ``timeout_s`` without a valid command, on again when one
   arrives.
 * :class:`Histogram`, :class:`TimingStats`: fixed-memory percentiles of tick lateness and
@@ -19,7 +20,7 @@ All times are integer nanoseconds of a monotonic clock.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -44,6 +45,12 @@ class CommandGate:
         owner: The owning publisher's identity (its GID), ``None`` when the drive has none.
         owners: How many times the drive was taken (the first owner, then one per new owner
             after a release).
+        allowed: Whether a GID may own the drive (the named commander's publishers, found in
+            the ROS graph: :class:`dz_plant.ros.commander.NamedCommander.allows`; ``None``
+            from it: the graph has not named the publisher's node yet), or ``None``: anyone,
+            first come. A command of any other publisher is foreign, whoever owns the drive.
+        unverified: Commands dropped because the graph had not named their publisher's node
+            yet (discovery under way; with a named commander only).
     """
 
     def __init__(self, actuated_name: str, period_ns: int) -> None:
@@ -56,6 +63,8 @@ class CommandGate:
         self.owner: bytes | None = None
         self.owners = 0
         self._owner_ns = 0
+        self.allowed: Callable[[bytes], bool | None] | None = None
+        self.unverified = 0
 
     def validate(self, names: Sequence[str], efforts: Sequence[float]) -> float:
         """The command's voltage (V).
@@ -116,14 +125,25 @@ class CommandGate:
 
     def is_foreign(self, publisher: bytes | None, now_ns: int, timeout_s: float) -> bool:
         """Whether a valid command from ``publisher`` must be dropped because another
-        publisher owns the drive (counted in :attr:`foreign`).
+        publisher owns the drive, or because :attr:`allowed` refuses it (counted in
+        :attr:`foreign`).
 
         An owner without an applied command for ``timeout_s`` (s) up to ``now_ns`` is released
         first. ``publisher=None`` (the message info carried no GID) is not judged: never
         foreign, never an owner.
         """
+        if publisher is None:
+            return False
+        if self.allowed is not None:
+            verdict = self.allowed(publisher)
+            if verdict is None:  # its node is not named yet: not applied, not foreign
+                self.unverified += 1
+                return True
+            if not verdict:
+                self.foreign += 1
+                return True
         owner = self.owner
-        if owner is None or publisher is None or publisher == owner:
+        if owner is None or publisher == owner:
             return False
         if now_ns - self._owner_ns > timeout_s * 1e9:
             self.owner = None  # the owner went away: whoever is applied next owns the drive
@@ -147,6 +167,7 @@ class CommandGate:
         so that whoever answers the new state 0 first does not take the drive."""
         gate = CommandGate(self.actuated_name, self.period_ns)
         gate.owner, gate._owner_ns = self.owner, self._owner_ns
+        gate.allowed = self.allowed
         gate.owners = int(self.owner is not None)
         return gate
 

@@ -32,7 +32,9 @@ def identify_deadzone(sections: dict[str, dict[str, Any]], output: Path, *,
     Raises:
         RunError: the identification failed or did not finish in ``timeout_s`` (wall).
     """
-    plant_params = dict(sections['plant'], clock_mode='lockstep', duration_s=0.0)
+    # The drive obeys the identification node by name (dz_plant/ros/commander.py).
+    plant_params = dict(sections['plant'], clock_mode='lockstep', duration_s=0.0,
+                        commander=sections['plant'].get('commander') or 'identify')
     identify_params = dict(sections.get('identify', {}), output=str(output), use_sim_time=True)
     context = Context()
     # No rclpy signal handler: Ctrl-C is a KeyboardInterrupt that unwinds through the finally

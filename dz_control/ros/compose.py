@@ -161,6 +161,9 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
     if processes is None:
         processes = realtime
     plant_params = dict(sections['plant'])
+    # The drive obeys this run's controller by name (dz_plant/ros/commander.py), not whoever
+    # answers first, unless the parameters name another commander.
+    plant_params['commander'] = plant_params.get('commander') or 'controller'
     rt_cpu = None
     mask: set[int] | None = None   # this process's CPUs before the realtime run pinned it
     if realtime:

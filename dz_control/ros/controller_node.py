@@ -113,6 +113,7 @@ class ControllerNode(SchemaNode):
         self.command_timeout_s = float(self._values['command_timeout_s'])
         self.realtime = self._values['clock_mode'] == 'realtime'
         self.following_error_limit = float(self._values['following_error_limit'])
+        self.capture_timeout_ns = int(float(self._values['capture_timeout_s']) * 1e9)
         # The joint names come from the configuration (the nominal model's, with the plant's
         # joint_prefix), never from the first message: a state named otherwise is rejected.
         model = self.config.model
@@ -129,6 +130,7 @@ class ControllerNode(SchemaNode):
         self._joints = len(self.config.model.joint_names)
         self._rejected_seen = self._resets_seen = 0  # as of the last diagnostics
         self._captured = 0        # samples in a row inside the following-error limit
+        self._phase_ns: int | None = None  # stamp of the first state since the start or reset
         self.placement: list[str] | None = None
         self._period_ns: int | None = None   # smallest stamp step seen: the plant's period
         self._last_ns: int | None = None
@@ -217,7 +219,10 @@ class ControllerNode(SchemaNode):
                 self.law.reset()
                 self.resets += 1
                 self.skipped_states = 0
-                self._captured = 0
+                # After a reset the reference starts at the state (error 0; every scenario's
+                # limit is 10x or more its initial error): armed at once.
+                self._captured = CAPTURE_SAMPLES
+                self._phase_ns = None
                 self._last_ns = None
         dt_ns = ns - self._last_ns if self._last_ns is not None else _DEFAULT_PERIOD_NS
         if self._last_ns is not None:
@@ -276,12 +281,15 @@ class ControllerNode(SchemaNode):
         before the loop is placed) sees the reference run away from a motor that is not yet
         driven; that is not a loop that cannot keep up, and tripping there made every
         realtime start fault (measured: |e| = 0.2-0.5 rad at t = 0.5-2.3 s before the first
-        fresh command). After a reset the reference starts at the state, so it is captured at
-        once.
+        fresh command). After a reset the reference starts at the state: armed at once. A loop
+        that never captures (a rogue owning the drive, a law of the wrong sign) trips once it
+        has been outside the limit ``capture_timeout_s`` after its first state.
         """
         limit = self.following_error_limit
         if self.fault is not None or limit <= 0.0:
             return
+        if self._phase_ns is None:
+            self._phase_ns = ns
         size = abs(error)
         if size <= limit:
             self._captured = min(self._captured + 1, CAPTURE_SAMPLES)
@@ -289,6 +297,10 @@ class ControllerNode(SchemaNode):
         if self._captured >= CAPTURE_SAMPLES or not math.isfinite(size):
             self._trip(f'following error |e| = {size:.6g} > following_error_limit = '
                        f'{limit:g} at t = {ns * 1e-9:.4f} s')
+        elif ns - self._phase_ns > self.capture_timeout_ns:
+            self._trip(f'following error |e| = {size:.6g} > following_error_limit = '
+                       f'{limit:g} at t = {ns * 1e-9:.4f} s: the loop never captured the '
+                       f'reference within capture_timeout_s = {self.capture_timeout_ns / 1e9:g} s')
         else:
             self._captured = 0
 

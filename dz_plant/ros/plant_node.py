@@ -78,6 +78,7 @@ from dz_plant.errors import (
 )
 from dz_plant.limits import check_magnitudes
 from dz_plant.ros.cdr import JointStateLayout
+from dz_plant.ros.commander import NamedCommander, qualified_name
 from dz_plant.ros.executable import handle_help, init_ros, spin_until
 from dz_plant.ros.params import SchemaNode
 from dz_plant.ros.plant_status import PlantStatus
@@ -175,6 +176,12 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
                             context=self.context, start_parameter_services=False)
             self._cmd_sub = create_gid_subscription(
                 self._io, JointState, 'drive/command', lambda _data, _info: None, COMMAND_QOS)
+        commander = str(values['commander'])
+        self.commander: NamedCommander | None = None
+        if commander:
+            self.commander = NamedCommander(
+                self, self._cmd_sub.topic_name, qualified_name(commander, self.get_namespace()))
+            self.gate.allowed = self.commander.allows
         self._cmd_layout = JointStateLayout([self.actuated_name], 0, 0, 1)
         self._state_layout = JointStateLayout(self.joint_names, len(self.joint_names),
                                               len(self.joint_names), len(self.joint_names))
@@ -311,8 +318,11 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
 
     # -- realtime ---------------------------------------------------------------------------
     def _commander_connected(self) -> bool:
+        """Whether the commander (the named one, when ``commander`` is set) publishes
+        commands and ``min_subscribers`` take the states."""
         return (self._state_pub.get_subscription_count() >= self.config.min_subscribers
-                and self._cmd_sub.get_publisher_count() > 0)
+                and self._cmd_sub.get_publisher_count() > 0
+                and (self.commander is None or bool(self.commander.refresh())))
 
     def _on_fault(self, msg: String) -> None:
         """The controller tripped (following error): latch torque off and end the run."""

@@ -70,6 +70,8 @@ class PlantStatus:
             'late_ticks': self.late_ticks, 'missed_commands': self.missed_commands,
             'rejected_commands': self.gate.rejected, 'stale_commands': self.gate.stale,
             'foreign_commands': self.gate.foreign,
+            'unverified_commands': self.gate.unverified,
+            'commander': None if self.commander is None else self.commander.commander,
             'command_owner': None if self.gate.owner is None else self.gate.owner.hex(),
             'overruns': self.overruns, 'torque_off_events': self.watchdog.events,
             'watchdog': 'torque_off' if self.watchdog.torque_off else 'ok',

@@ -174,12 +174,23 @@ class RealtimeLoop:
     def _foreign(self, publisher: bytes | None, now_ns: int) -> bool:
         """Whether another publisher owns the drive (counted; logged the first times)."""
         gate = self.gate
+        unverified = gate.unverified
         if not gate.is_foreign(publisher, now_ns, self.watchdog.timeout_s):
             return False
+        if gate.unverified != unverified:  # discovery has not named its node yet
+            if gate.unverified == 1:
+                self.get_logger().info(
+                    f'command from publisher {publisher.hex()} not applied until the graph '
+                    f'names its node (commander {self.commander.commander})')
+            return True
         if gate.foreign <= 5 or gate.foreign % 1000 == 0:
+            named = self.commander
+            who = (f'the drive obeys {named.commander} (commander)'
+                   if named is not None and publisher not in named.gids
+                   else f'the drive is commanded by {gate.owner.hex()}')
             self.get_logger().warning(
                 f'foreign command #{gate.foreign} from publisher {publisher.hex()}: not applied'
-                f' (the drive is commanded by {gate.owner.hex()})')
+                f' ({who})')
         return True
 
     def _foreign_news(self) -> str | None:

@@ -41,7 +41,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from dz_plant.ros.cdr import JointStateLayout
-volts, join_ns = float(sys.argv[1]), int(sys.argv[2])
+volts, join_ns, wait_seen = float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 rclpy.init()
 node = Node('rogue')
 layout = JointStateLayout(['motor'], 0, 0, 1)
@@ -52,10 +52,10 @@ def on_command(data):
         seen[0] += 1  # the loop's own commands: the rogue has published nothing yet
 def on_state(data):
     stamp = JointStateLayout.stamp_ns(data)
-    # It joins a loop that runs: once it has seen the controller command the drive (a rogue
-    # already there when the plant starts races the controller for the drive's first command,
-    # which is not what this test is about).
-    if not pub and seen[0] >= 50:
+    # wait_seen > 0: it joins a loop that runs, once it has seen the controller command the
+    # drive that many times; 0: it answers from the plant's first state, racing the controller
+    # for the drive's first command.
+    if not pub and seen[0] >= wait_seen:
         pub.append(node.create_publisher(JointState, 'drive/command', 10))
     if pub and stamp >= join_ns:
         pub[0].publish(layout.encode(stamp, effort=(volts,)))
@@ -84,8 +84,9 @@ class _Rogue:
     executor's order among nodes is not defined, so a rogue in the executor may or may not
     come first)."""
 
-    def __init__(self, context: Any, volts: float) -> None:
+    def __init__(self, context: Any, volts: float, join_step: int = JOIN_STEP) -> None:
         self.node = Node('rogue', context=context)
+        self.join_ns = join_step * PERIOD_NS
         self.layout = JointStateLayout(['motor'], 0, 0, 1)
         self.volts = volts
         self.sent = 0
@@ -101,16 +102,19 @@ class _Rogue:
         plant._state_pub.publish = publish_then_answer  # type: ignore[method-assign]
 
     def answer(self, stamp: int) -> None:
-        if stamp >= JOIN_STEP * PERIOD_NS:
+        if stamp >= self.join_ns:
             self.pub.publish(self.layout.encode(stamp, effort=(self.volts,)))
             self.sent += 1
 
 
 def _lockstep_loop(context: Any, *, volts: float | None = None, second_plant: bool = False,
-                   duration: float = 1.0) -> dict[str, Any]:
-    """Plant + controller (+ a rogue answering each state first; + a second plant joining
-    at JOIN_STEP), lockstep, one executor. Returns the figures."""
+                   duration: float = 1.0, join_step: int = JOIN_STEP,
+                   commander: str = '') -> dict[str, Any]:
+    """Plant + controller (+ a rogue answering each state first from ``join_step``; + a
+    second plant joining at JOIN_STEP), lockstep, one executor, the plant's ``commander``
+    as given. Returns the figures."""
     sections = _sections(duration)
+    sections['plant']['commander'] = commander
     ex = SingleThreadedExecutor(context=context)
     errors: list[float] = []
     collector = Node('collector', context=context)
@@ -120,7 +124,7 @@ def _lockstep_loop(context: Any, *, volts: float | None = None, second_plant: bo
             errors.append(msg.position[ERROR])
 
     collector.create_subscription(JointState, 'controller/analysis', on_analysis, STATE_QOS)
-    rogue = _Rogue(context, volts) if volts is not None else None
+    rogue = _Rogue(context, volts, join_step) if volts is not None else None
     nodes: list[Any] = [collector] + ([rogue.node] if rogue else [])
     controller = ControllerNode(parameter_overrides=dict(sections['controller'],
                                                          clock_mode='lockstep'),
@@ -184,6 +188,28 @@ def test_lockstep_rogue_commands_are_foreign_and_never_applied(context, volts):
     assert out['rmse'] < 1.5 * NORMAL_RMSE, out
 
 
+def test_a_rogue_answering_from_the_start_never_owns_a_named_commanders_drive(context):
+    """The rogue answers state 0 first, before the controller: first come, it would own the
+    drive (the next test); with the plant's ``commander`` naming the controller (as dz-run
+    sets it) its every command is foreign and only the controller's GID is ever applied."""
+    out = _lockstep_loop(context, volts=1e308, join_step=0, commander='controller')
+    plant = out['plant']
+    assert plant['step'] == 2000 and out['errors'] == 2000, out
+    assert out['rogue_sent'] - 1 <= plant['foreign_commands'] <= out['rogue_sent'], out
+    assert out['rogue_sent'] >= 2000, out
+    assert out['claims'] == set(out['commander']) and len(out['commander']) == 1, out
+    assert out['rmse'] < 1.5 * NORMAL_RMSE, out
+
+
+def test_first_come_a_rogue_answering_from_the_start_owns_the_drive(context):
+    """The control experiment of the test above: no commander named, the rogue's answer to
+    state 0 comes first and it owns the drive (the lockstep plant applies one answer per
+    state, so the controller's are the foreign ones)."""
+    out = _lockstep_loop(context, volts=5.0, join_step=0, commander='')
+    assert out['commander'][0] not in out['claims'], out
+    assert out['rmse'] > 1000 * NORMAL_RMSE, out
+
+
 def test_lockstep_without_ownership_the_rogue_drives(context, monkeypatch):
     """The control experiment: with the ownership rule switched off the same rogue takes the
     drive (this is what the tests above would see without it)."""
@@ -225,8 +251,9 @@ def test_controller_diagnostics_warn_on_foreign_states(context):
         controller.destroy_node()
 
 
-def _start_rogue(volts: float, join_ns: int) -> subprocess.Popen[str]:
-    proc = subprocess.Popen([sys.executable, '-c', ROGUE, str(volts), str(join_ns)],
+def _start_rogue(volts: float, join_ns: int, wait_seen: int = 50) -> subprocess.Popen[str]:
+    proc = subprocess.Popen([sys.executable, '-c', ROGUE, str(volts), str(join_ns),
+                             str(wait_seen)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     assert proc.stdout is not None
@@ -266,6 +293,21 @@ def test_realtime_rogue_commands_are_foreign_and_never_applied():
     assert result.summary['tracking_rmse'] < 3 * NORMAL_RMSE, (result.summary, rt)
 
 
+@pytest.mark.realtime
+def test_realtime_rogue_racing_from_the_start_never_owns_the_drive():
+    """A rogue already answering when the plant starts: before the named commander it won the
+    drive's first command 3 of 4 times and drove the motor to 250 rad unfaulted. dz-run names
+    its controller to the plant, so the rogue's commands are foreign from the first one."""
+    rogue = _start_rogue(5.0, 0, wait_seen=0)
+    try:
+        result = run_scenario('pmsm', _sections(3.0, 'realtime'), stall_timeout_s=20.0)
+    finally:
+        _stop(rogue)
+    rt = result.summary['realtime']
+    assert rt['foreign_commands'] > 100, rt
+    assert result.summary['tracking_rmse'] < 3 * NORMAL_RMSE, (result.summary, rt)
+
+
 def test_second_dz_run_on_the_domain_is_refused():
     env = dict(os.environ)
     first = subprocess.Popen(
@@ -301,3 +343,41 @@ def test_second_dz_run_on_the_domain_is_refused():
         except subprocess.TimeoutExpired:
             first.kill()
             first.wait()
+
+
+def _feed(controller: ControllerNode, steps: range, position: float) -> int | None:
+    """Feed states at 2 kHz with the rotor held at ``position``; the step of the trip."""
+    layout = JointStateLayout(['motor'], 1, 1, 1)
+    for k in steps:
+        controller._on_state(layout.encode(k * PERIOD_NS, (position,), (0.0,), (0.0,)),
+                             {'publisher_gid': b'P' * 16})
+        if controller.fault is not None:
+            return k
+    return None
+
+
+def test_a_loop_that_never_captures_faults_after_capture_timeout(context):
+    """The drive does not follow (a rogue owns it, or the law has the wrong sign): the error
+    never comes inside the limit, so the capture never arms the limit; capture_timeout_s
+    bounds that (before it, such a loop ran to 250 rad unfaulted)."""
+    controller = ControllerNode(parameter_overrides=dict(
+        load_scenario('pmsm')['controller'], clock_mode='lockstep', capture_timeout_s=1.0),
+        context=context)
+    try:
+        tripped = _feed(controller, range(0, 4000), 1.0)  # 1 rad off: |e| ~ 1 > 0.05
+        assert tripped is not None and abs(tripped - 2000) <= 2, tripped
+        assert 'never captured' in controller.fault
+    finally:
+        controller.destroy_node()
+
+
+def test_after_a_plant_reset_the_limit_is_armed_at_once(context):
+    controller = ControllerNode(parameter_overrides=dict(
+        load_scenario('pmsm')['controller'], clock_mode='lockstep'), context=context)
+    try:
+        assert _feed(controller, range(100, 110), 0.0) is None
+        # The plant went back to sample 0 (dz-run's reset) and the rotor is 1 rad off.
+        assert _feed(controller, range(0, 10), 1.0) == 0
+        assert 'never captured' not in controller.fault
+    finally:
+        controller.destroy_node()

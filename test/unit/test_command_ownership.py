@@ -108,3 +108,73 @@ def test_a_reset_keeps_the_owner_and_starts_the_counters_over() -> None:
     assert not apply(gate, B, 2, 0, 0)   # the rogue answers the new state 0 first: foreign
     assert apply(gate, A, 3, 0, 0)
     assert CommandGate('motor', 500_000).restarted().owner is None
+
+
+# -- the named commander (dz_plant/ros/commander.py) ----------------------------------------
+class _Info:
+    def __init__(self, node: str, ns: str, gid: bytes) -> None:
+        self.node_name, self.node_namespace = node, ns
+        self.endpoint_gid = list(gid) + [0] * 8  # rclpy may report more than the 16 bytes
+
+
+class _Graph:
+    """A node's graph view: what get_publishers_info_by_topic answers, and how often."""
+
+    def __init__(self, infos: list[_Info]) -> None:
+        self.infos = infos
+        self.asked = 0
+
+    def get_publishers_info_by_topic(self, topic: str) -> list[_Info]:
+        assert topic == '/axis1/drive/command'
+        self.asked += 1
+        return list(self.infos)
+
+
+CTRL, ROGUE = b'C' * 16, b'R' * 16
+
+
+def test_qualified_names() -> None:
+    from dz_plant.ros.commander import qualified_name
+    assert qualified_name('controller', '/') == '/controller'
+    assert qualified_name('controller', '/axis1') == '/axis1/controller'
+    assert qualified_name('/other/ctl', '/axis1') == '/other/ctl'
+
+
+def test_only_the_named_nodes_publishers_own_the_drive() -> None:
+    from dz_plant.ros.commander import NamedCommander
+    graph = _Graph([_Info('rogue', '/axis1', ROGUE), _Info('controller', '/axis1', CTRL)])
+    named = NamedCommander(graph, '/axis1/drive/command', '/axis1/controller')
+    gate = CommandGate('motor', 500_000)
+    gate.allowed = named.allows
+    # The rogue comes first: foreign, and the drive stays free for the controller.
+    assert gate.is_foreign(ROGUE, 0, 0.05) and gate.owner is None
+    gate.claim(CTRL, 0)
+    assert not gate.is_foreign(CTRL, 1, 0.05)
+    # Long after the controller went silent the rogue is still foreign (no release to it).
+    assert gate.is_foreign(ROGUE, 10**12, 0.05)
+    assert (gate.foreign, gate.unverified) == (2, 0)
+    # A GID the graph gives to another node is judged without asking again.
+    asked = graph.asked
+    for _ in range(100):
+        assert gate.is_foreign(ROGUE, 10**12, 0.05)
+    assert graph.asked == asked
+
+
+def test_a_publisher_whose_node_is_not_named_yet_is_unverified_then_allowed() -> None:
+    import time
+
+    from dz_plant.ros.commander import REFRESH_S, UNKNOWN_NODE, NamedCommander
+    graph = _Graph([_Info(UNKNOWN_NODE, '_NODE_NAMESPACE_UNKNOWN_', CTRL)])
+    named = NamedCommander(graph, '/axis1/drive/command', '/axis1/controller')
+    gate = CommandGate('motor', 500_000)
+    gate.allowed = named.allows
+    assert gate.is_foreign(CTRL, 0, 0.05)
+    assert (gate.foreign, gate.unverified) == (0, 1)  # dropped, not called foreign
+    asked = graph.asked
+    assert gate.is_foreign(CTRL, 0, 0.05) and graph.asked == asked  # rate-limited
+    graph.infos = [_Info('controller', '/axis1', CTRL)]
+    time.sleep(REFRESH_S * 1.5)
+    assert not gate.is_foreign(CTRL, 0, 0.05)
+    assert named.gids == frozenset({CTRL})
+    # A reset's gate keeps the rule.
+    assert gate.restarted().allowed is not None
