@@ -74,8 +74,9 @@ class Controller(ABC):
 
 
 class KernelController(Controller):
-    """A controller whose step is a kernel writing its signals into :attr:`_sig`, in the order
-    of :attr:`signal_names`."""
+    """A controller whose step is a kernel on a gains block :attr:`_g` writing its signals into
+    :attr:`_sig`, in the order of :attr:`signal_names`. A subclass gives ``gains_block`` (the
+    block of :attr:`params`; :meth:`reset` and :meth:`set_params` repack it) or overrides both."""
 
     signal_names: ClassVar[tuple[str, ...]] = ()
 
@@ -83,6 +84,16 @@ class KernelController(Controller):
         self._sig = np.zeros(len(self.signal_names))
         self._stepped = False
         super().__init__(params, model)
+
+    def reset(self) -> None:
+        """A stateless law: the gains packed, the last signals cleared."""
+        self._g = self.gains_block
+        self._stepped = False
+
+    def set_params(self, params: Any) -> None:
+        """Replace the gains (validated) and repack them, keeping any state."""
+        super().set_params(params)
+        self._g = self.gains_block
 
     def signals(self) -> dict[str, float]:
         """The signals of the last step (none before the first)."""
@@ -129,16 +140,10 @@ class CompiledController(KernelController):
         return (self.model.actuated_joint if self.model is not None else 0) + 1
 
     def reset(self) -> None:
-        """The state block to zeros (override to start elsewhere, in place) and the gains
+        """The state block to zeros (override to start elsewhere, in place), the gains
         packed."""
         self.state[:] = 0.0
-        self._g = self.gains_block
-        self._stepped = False
-
-    def set_params(self, params: Any) -> None:
-        """Replace the gains (validated) and repack them, keeping the state."""
-        super().set_params(params)
-        self._g = self.gains_block
+        super().reset()
 
     def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> float:
         """The kernel called once, from Python (the plug-in's per-sample path)."""

@@ -109,16 +109,6 @@ class _PendulumPD(KernelController):
         """The kernel's gains block of :attr:`params` and the nominal model."""
         return pd_block(self.name, self.params, self.pendulum)
 
-    def reset(self) -> None:
-        """Stateless law: only the last signals are cleared."""
-        self._g = self.gains_block
-        self._stepped = False
-
-    def set_params(self, params: Any) -> None:
-        """Replace the gains (validated)."""
-        super().set_params(params)
-        self._g = self.gains_block
-
     def step(self, state: MeasuredState, ref: ReferenceSample, dt: float) -> float:
         """Desired effort on the actuated joint (N or N m) for one sample."""
         u = _k.pd_step(self._g, np.asarray(state.position, dtype=float),
