@@ -87,10 +87,11 @@ def _spec_table(controller: str, cls: type[Controller]) -> dict[str, ParamSpec]:
             'run (0 = no limit) [rad; m for a cart]', 0.0, 1e6),
         'capture_timeout_s': ParamSpec(
             5.0, 'the following-error limit is armed once the loop has captured the reference '
-            '(200 samples in a row inside it) or at a plant reset; a loop still outside it this '
-            'long after its first state faults as well (a loop that never captures: a rogue '
-            'owning the drive, a law of the wrong sign). Realtime starts captured 0.5-2.3 s '
-            'after the first state, measured [s]', 0.1, 3600.0),
+            '(200 samples in a row inside a tenth of it) or at a plant reset; a loop still '
+            'outside it this long after its first state faults as well (a loop that never '
+            'captures: a rogue owning the drive, a law of the wrong sign). A realtime '
+            "controller's first command came 2.5 s after the plant's first state, measured "
+            '[s]', 0.1, 3600.0),
         'realtime_priority': ParamSpec(
             85, 'realtime executable: SCHED_FIFO priority of the loop thread, above the '
             "plant's DDS threads (84) and tick (80) on the shared CPU (0 = normal scheduling "

@@ -71,9 +71,15 @@ ANALYSIS_FIELDS = ('reference', 'reference_velocity', 'error', 'effort_desired',
 
 _DEFAULT_PERIOD_NS = 500_000  # 2 kHz, used for the first sample only
 
-#: Samples in a row inside the following-error limit before the limit is armed (0.1 s at
-#: 2 kHz); see ControllerNode._check_following_error.
+#: Samples in a row inside the capture band before the limit is armed (0.1 s at 2 kHz); see
+#: ControllerNode._check_following_error.
 CAPTURE_SAMPLES = 200
+#: The capture band, as a fraction of the following-error limit. With the whole limit as the
+#: band, a controller joining a streaming plant (its first command 2.5 s after the plant's
+#: first state, measured) armed the limit on the way in and its pull-in overshoot tripped it:
+#: |e| = 0.0509 and 0.053 against 0.05 before the run's sample 0, 2 of 8 realtime starts today.
+#: Tracking is 1e-4 of the limit's scale (PMSM) or converges inside it, so a tenth is reached.
+CAPTURE_BAND = 0.1
 
 
 def analysis_names(signals: Mapping[str, Any]) -> list[str]:
@@ -273,8 +279,8 @@ class ControllerNode(SchemaNode):
 
     def _check_following_error(self, error: float, ns: int) -> None:
         """Trip when ``|error|`` leaves ``following_error_limit`` once the loop has captured
-        the reference (inside the limit for :data:`CAPTURE_SAMPLES` samples in a row), or at
-        once when the error is not finite.
+        the reference (inside :data:`CAPTURE_BAND` of the limit for :data:`CAPTURE_SAMPLES`
+        samples in a row), or at once when the error is not finite.
 
         Why the capture: a drive monitors the following error while it is enabled. A
         controller that joins a plant streaming with torque off (or whose first samples run
@@ -291,8 +297,12 @@ class ControllerNode(SchemaNode):
         if self._phase_ns is None:
             self._phase_ns = ns
         size = abs(error)
-        if size <= limit:
+        if size <= limit * CAPTURE_BAND:
             self._captured = min(self._captured + 1, CAPTURE_SAMPLES)
+            return
+        if size <= limit:
+            if self._captured < CAPTURE_SAMPLES:
+                self._captured = 0  # still pulling in: not captured yet
             return
         if self._captured >= CAPTURE_SAMPLES or not math.isfinite(size):
             self._trip(f'following error |e| = {size:.6g} > following_error_limit = '

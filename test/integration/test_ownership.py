@@ -381,3 +381,25 @@ def test_after_a_plant_reset_the_limit_is_armed_at_once(context):
         assert 'never captured' not in controller.fault
     finally:
         controller.destroy_node()
+
+
+def test_a_pull_in_inside_the_limit_does_not_arm_it_a_capture_does(context):
+    """Joining a streaming plant the loop pulls in; inside the limit but outside the capture
+    band (a tenth of it) it is not captured, so its overshoot does not trip (it did: 0.0509
+    against 0.05 before sample 0). Captured, the same excursion trips."""
+    from dz_control.ros.controller_node import CAPTURE_SAMPLES
+    controller = ControllerNode(parameter_overrides=dict(
+        load_scenario('pmsm')['controller'], clock_mode='lockstep'), context=context)
+    limit = controller.following_error_limit
+    try:
+        k = 0
+        for error in [0.9 * limit] * 300 + [1.02 * limit] * 10:  # pull-in, then overshoot
+            controller._check_following_error(error, k * PERIOD_NS)
+            k += 1
+        assert controller.fault is None
+        for error in [0.05 * limit] * CAPTURE_SAMPLES + [1.02 * limit]:
+            controller._check_following_error(error, k * PERIOD_NS)
+            k += 1
+        assert controller.fault is not None and 'never captured' not in controller.fault
+    finally:
+        controller.destroy_node()

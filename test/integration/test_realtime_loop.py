@@ -177,8 +177,11 @@ def test_following_error_limit_faults_instead_of_diverging(tmp_path):
     """Lockstep (deterministic): a limit below the loop's error trips after the capture; the
     drive goes torque off, the run ends with exit 4, and summary and bag are written."""
     out = tmp_path / 'run'
+    # A limit this tight is never captured (the band is a tenth of it, 3e-6; the loop's error
+    # is 1.6e-5 in its first 200 samples): capture_timeout_s trips it.
     res = _dz_run('pmsm', '--clock-mode', 'lockstep', '--duration', '2', '--out', str(out),
-                  '--set', 'controller.following_error_limit=3e-5')
+                  '--set', 'controller.following_error_limit=3e-5',
+                  '--set', 'controller.capture_timeout_s=0.5')
     assert res.returncode == EXIT_FAULT, res.stdout + res.stderr
     assert 'dz-run: drive fault: ' in res.stderr and 'Traceback' not in res.stderr
     assert res.stdout.splitlines()[0].startswith('DRIVE FAULT: following error')
