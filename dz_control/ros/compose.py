@@ -363,7 +363,9 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
                         if proc.poll() not in (None, 0, EXIT_FAULT):
                             raise RunError(f'{name} exited with code {proc.returncode}: '
                                            f'{loop.log_tail(name)}')
-                    cpu_last.update(cpu_now(loop))
+                    # An exited process reads None: its last reading stands (an update with
+                    # None lost the plant's CPU figure when it ended before dz-run looked).
+                    cpu_last.update({n: v for n, v in cpu_now(loop).items() if v is not None})
                     # Memory: growth from 20% of the run to its end (a leak shows as a slope).
                     rss_late.update(rss_now(loop))
                     if not rss_early and now - t_start > 0.2 * duration + 2.0:

@@ -162,6 +162,8 @@ def test_realtime_run_summary_agrees_with_exit_code_and_bag(tmp_path):
     # Wall time is the run's own (6,000 ticks at about 2 kHz), not start-up and drain.
     assert 2.5 < summary['wall_s'] < 4.5, summary['wall_s']
     assert set(rt['cpu_percent']) == {'plant', 'controller', 'run'}
+    # Each measured, the plant's too when it ended before dz-run's last look (it was null).
+    assert all(isinstance(v, float) for v in rt['cpu_percent'].values()), rt['cpu_percent']
     # The bag starts at sample 0 (the reset) and holds states 0..N and every answer.
     reader = BagReader(out)
     states = [header_stamp_ns(m.data) for m in reader.messages(['/joint_states'])]

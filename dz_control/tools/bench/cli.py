@@ -69,8 +69,11 @@ _OVERRIDES: list[str] = []
 
 
 def spread(values: Sequence[float]) -> dict[str, float]:
-    """Median, min and max of repeated measurements."""
+    """Median, min and max of repeated measurements (``None`` each, ``n`` 0, when there is
+    none: a figure no run gave)."""
     v = [float(x) for x in values]
+    if not v:
+        return {'median': None, 'min': None, 'max': None, 'n': 0}
     return {'median': statistics.median(v), 'min': min(v), 'max': max(v), 'n': len(v)}
 
 
@@ -148,7 +151,8 @@ def bench_realtime(duration_s: float = 30.0, repeats: int = 3,
                                          if r['cpu_percent'].get(n) is not None])
                               for n in ('plant', 'controller', 'run')}
         out['cpu_percent']['plant_plus_controller'] = spread(
-            [r['cpu_percent']['plant'] + r['cpu_percent']['controller'] for r in done])
+            [r['cpu_percent']['plant'] + r['cpu_percent']['controller'] for r in done
+             if None not in (r['cpu_percent'].get('plant'), r['cpu_percent'].get('controller'))])
         out['rss_growth_mb'] = {n: spread([r['rss_growth_mb'][n] for r in done
                                            if r['rss_growth_mb'].get(n) is not None] or [0.0])
                                 for n in ('plant', 'controller')}
