@@ -22,6 +22,10 @@ from dz_plant.signals import install_stop_handlers
 __all__ = ['main']
 
 
+#: The view process's niceness (0-19; higher is lower priority).
+NICE = 10
+
+
 def _watch_parent(stop: threading.Event, parent: int) -> None:
     while not stop.wait(0.5):
         if os.getppid() != parent:
@@ -36,6 +40,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--model', default=None)
     p.add_argument('--physics', default='{}')
     args = p.parse_args(argv)
+    # A display runs below the loop: on 2 cores the view and its client share the core that
+    # the loop process's DDS threads need. Measured in lockstep (dz-bench --only live
+    # --repeats 6, twice each, interleaved): 1.001 and 0.950 with it, 0.938 and 0.973
+    # without, inside the pairs' own spread (0.88-1.10); kept as the safe order.
+    try:
+        os.nice(NICE)
+    except OSError:
+        pass  # not permitted to lower it (never refused for a nice > 0 on Linux)
     install_stop_handlers()
     stop = threading.Event()
     threading.Thread(target=_watch_parent, args=(stop, os.getppid()), daemon=True).start()

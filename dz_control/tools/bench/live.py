@@ -67,7 +67,7 @@ def bench_live(make_sections: Callable[[], dict[str, dict[str, Any]]],
 
     Args:
         make_sections: Fresh scenario sections of the benchmarked lockstep run.
-        repeats: Pairs of runs (without, then with).
+        repeats: Pairs of runs (without then with, and with then without, in turn).
 
     Returns:
         ``steps_per_s_without``, ``steps_per_s_with_live``, ``ratio`` (per pair) as median
@@ -75,7 +75,7 @@ def bench_live(make_sections: Callable[[], dict[str, dict[str, Any]]],
         ``client_messages`` and ``client_msgs_per_s`` (all channels, during the run).
     """
     without, with_live, ratios, counts, rates = [], [], [], [], []
-    for _ in range(repeats):
+    for i in range(repeats):
         # A finished run's ROS context and nodes are freed only by the cycle collector; until
         # then its DDS participant (8 threads) lives on, with readers on the loop's topics,
         # and every later run in this process delivers each message to them too. Measured:
@@ -83,17 +83,13 @@ def bench_live(make_sections: Callable[[], dict[str, dict[str, Any]]],
         # steps/s (threads 5, 16, 24, 32, 40), and 8,776, 12,013, 13,282, 10,577, 13,252 with
         # gc.collect() before each. Without it the second run of each pair (with the view)
         # was the slower one whatever the view cost.
-        gc.collect()
-        base = run_scenario('pmsm', make_sections()).summary['steps_per_s']
-        gc.collect()
-        taps = SharedTaps()
-        halt, url = start_beside(0, 'pmsm', announce=False, taps=taps)
-        try:
-            live, got, wall = _with_client(url, lambda: run_scenario(
-                'pmsm', make_sections(), taps=taps).summary['steps_per_s'])
-        finally:
-            halt()
-            gc.collect()
+        # Alternate which run of a pair goes first (odd pairs: with the view first): the host
+        # drifts over a bench, and a fixed order put that drift into the ratio.
+        if i % 2 == 0:
+            base = _plain_run(make_sections)
+        live, got, wall = _live_run(make_sections)
+        if i % 2 == 1:
+            base = _plain_run(make_sections)
         without.append(base)
         with_live.append(live)
         ratios.append(live / base)
@@ -104,6 +100,27 @@ def bench_live(make_sections: Callable[[], dict[str, dict[str, Any]]],
             'ratio': ratio, 'target_ratio': LIVE_TARGET_RATIO,
             'met': ratio['median'] >= LIVE_TARGET_RATIO,
             'client_messages': _spread(counts), 'client_msgs_per_s': _spread(rates)}
+
+
+def _plain_run(make_sections: Callable[[], dict[str, dict[str, Any]]]) -> float:
+    """Steps/s of one lockstep run without the view."""
+    gc.collect()
+    return run_scenario('pmsm', make_sections()).summary['steps_per_s']
+
+
+def _live_run(make_sections: Callable[[], dict[str, dict[str, Any]]],
+              ) -> tuple[float, dict[str, Any], float]:
+    """Steps/s of one lockstep run with the view beside it and a client connected, what the
+    client got, and its wall time."""
+    gc.collect()
+    taps = SharedTaps()
+    halt, url = start_beside(0, 'pmsm', announce=False, taps=taps)
+    try:
+        return _with_client(url, lambda: run_scenario(
+            'pmsm', make_sections(), taps=taps).summary['steps_per_s'])
+    finally:
+        halt()
+        gc.collect()
 
 
 def _spread(values: list[float]) -> dict[str, float]:
