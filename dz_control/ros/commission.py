@@ -15,12 +15,13 @@ from rclpy.signals import SignalHandlerOptions
 from dz_control.errors import RunError
 from dz_control.ros.identify_node import IdentifyNode
 from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
-from dz_plant.ros.executable import release_context
+from dz_plant.ros.executable import frees_ros, release_context
 from dz_plant.ros.plant_node import PlantNode
 
 __all__ = ['identify_deadzone']
 
 
+@frees_ros
 def identify_deadzone(sections: dict[str, dict[str, Any]], output: Path, *,
                       timeout_s: float = 300.0) -> Any:
     """Commissioning: blocked-rotor sweep of the scenario's plant with the identification node.

@@ -60,7 +60,7 @@ from dz_plant.errors import (
 )
 from dz_plant.limits import check_magnitudes
 from dz_plant.ros.cdr import JointStateLayout
-from dz_plant.ros.executable import release_context
+from dz_plant.ros.executable import frees_ros, release_context
 from dz_plant.ros.plant_node import PlantNode
 from dz_plant.ros.qos import STATE_QOS, stamp_to_ns
 from dz_plant.rt import last_cpu, pin_threads
@@ -115,6 +115,7 @@ def _columns(rows: list[tuple[float, ...]], names: Sequence[str],
     rows.clear()
 
 
+@frees_ros
 def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
                  stall_timeout_s: float = 10.0, startup_timeout_s: float = 20.0,
                  out_dir: Path | None = None, processes: bool | None = None,

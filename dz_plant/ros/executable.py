@@ -14,10 +14,13 @@ signal can stop, and the exit code.
 """
 from __future__ import annotations
 
+import functools
 import gc
 import sys
 import textwrap
+import traceback
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypeVar
 
 import rclpy
 from rclpy.context import Context
@@ -29,7 +32,7 @@ from dz_plant.errors import ParameterError
 from dz_plant.ros.dds_profile import use_profile
 from dz_plant.signals import install_stop_handlers
 
-__all__ = ['handle_help', 'help_text', 'init_ros', 'parameter_lines', 'release_context',
+__all__ = ['frees_ros', 'handle_help', 'help_text', 'init_ros', 'parameter_lines', 'release_context',
            'spin_until', 'wants_help']
 
 _HELP_FLAGS = ('-h', '--help')
@@ -111,15 +114,34 @@ def handle_help(args: Sequence[str] | None, prog: str, ros_name: str, doc: str |
 
 
 def release_context(context: Context) -> None:
-    """Shut ``context`` down and free its DDS participant now.
+    """Shut ``context`` down (its participant is freed with the objects that hold it, by
+    :func:`frees_ros`)."""
+    rclpy.try_shutdown(context=context)
+
+
+_F = TypeVar('_F', bound=Callable[..., Any])
+
+
+def frees_ros(fn: _F) -> _F:
+    """Collect reference cycles once ``fn`` has returned or raised, so that the context, nodes
+    and executor it made, and their DDS participant, are freed before the caller goes on.
 
     The nodes of a finished in-process run sit in reference cycles, so their participant
     (8 threads, with readers on the loop's topics) lived on until the cyclic collector ran,
     and every later run in the process delivered each message to it too. A 30 s realtime run
     after a 30 s lockstep run in one process faulted (on-time 0.911, jitter p99 19 ms, the
     process at 81% CPU), and held after ``gc.collect()`` (0.9998, 543 us, 19%) (2026-12-16;
-    dz-bench's realtime section runs exactly that). It does not always free it: counting
-    threads run after run, the participant was sometimes still alive after the collect (16
-    threads against 8); what else holds it was not found."""
-    rclpy.try_shutdown(context=context)
-    gc.collect()
+    dz-bench's realtime section runs exactly that). The collect runs here, after ``fn``'s
+    frame is gone: run inside ``fn`` (session 6), its locals still held the context and the
+    participant was sometimes left alive (a test found one Context surviving each run). A
+    raised exception's frames are cleared first, for the same reason."""
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except BaseException as err:
+            traceback.clear_frames(err.__traceback__)
+            raise
+        finally:
+            gc.collect()
+    return wrapper  # type: ignore[return-value]

@@ -107,3 +107,24 @@ def test_ros_lockstep_matches_offline_loop(scenario):
     np.testing.assert_allclose(result.samples['error'], trace.error, rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.samples['voltage'], trace.voltage, rtol=0, atol=1e-9)
     np.testing.assert_allclose(result.samples['effort_desired'], trace.effort, rtol=0, atol=1e-9)
+
+
+def test_a_finished_run_leaves_no_ros_context_behind(tmp_path):
+    """release_context: a run's context (and with it its DDS participant, whose readers got
+    every message of the next run: a realtime run after a lockstep one in one process faulted
+    with on-time 0.911) is gone when run_scenario returns. Counted as Context objects the run
+    created, not as threads: the suite's other tests start and end threads of their own."""
+    import gc
+
+    from rclpy.context import Context
+
+    def contexts() -> set[int]:
+        return {id(o) for o in gc.get_objects() if isinstance(o, Context)}
+
+    before = contexts()
+    for i, record in enumerate((False, True)):
+        sections = load_scenario('pmsm')
+        sections['plant'].update(clock_mode='lockstep', duration_s=0.2)
+        sections['run']['duration_s'] = 0.2
+        run_scenario('pmsm', sections, record=record, out_dir=tmp_path / f'run{i}')
+        assert contexts() <= before, 'a run left its ROS context alive'
