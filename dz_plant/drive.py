@@ -233,6 +233,12 @@ class Window:
         self.ticks += 1
         self.missed += bool(missed)
 
+    def skip(self, periods: int) -> None:
+        """Count ``periods`` sample periods stepped without a published state (overruns),
+        each a period without a fresh answer."""
+        self.ticks += periods
+        self.missed += periods
+
     def roll(self) -> tuple[float | None, float | None]:
         """``(on_time_ratio, latency_p99_us)`` of the window (``None`` when empty), then clear."""
         on_time = 1.0 - self.missed / self.ticks if self.ticks else None
@@ -345,8 +351,15 @@ class TimingStats:
         self.ticks += 1
         self.jitter.add(lateness_ns)
 
+    def skip(self, periods: int) -> None:
+        """Count ``periods`` sample periods stepped without a tick of their own after a stall
+        (:mod:`dz_plant.ros.realtime_loop`): in :attr:`ticks` and the rate, not in the jitter
+        (the late tick that stepped them carries the lateness)."""
+        self.ticks += periods
+
     def rate_hz(self) -> float:
-        """Achieved tick rate (Hz) between the first and the last tick; NaN before two."""
+        """Achieved sample rate (Hz) between the first and the last tick, the periods stepped
+        over after a stall included; NaN before two."""
         if self.first_tick_ns is None or self.ticks < 2:
             return math.nan
         return (self.ticks - 1) * 1e9 / (self.last_tick_ns - self.first_tick_ns)

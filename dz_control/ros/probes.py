@@ -74,9 +74,12 @@ def realtime_once(sections: dict[str, dict[str, Any]], workdir: Path,
         out['fault'] = s['fault']
     rec = s.get('recorded', {})
     steps = s['steps']
-    # The bag holds states 0..N and the answers to every state the controller computed on.
+    # The bag holds states 0..N but the periods stepped unpublished after a stall over 20 ms
+    # (overruns), and the answers to every state the controller computed on (the states it
+    # never saw, overruns among them, are its skipped states).
+    overruns = rt.get('overruns') or 0
     out['bag_consistent'] = bool(
-        rec.get('/joint_states') == steps + 1 and rt['skipped_states'] is not None
+        rec.get('/joint_states') == steps + 1 - overruns and rt['skipped_states'] is not None
         and abs(rec.get('/drive/command', 0) + rt['skipped_states'] - (steps + 1)) <= 1)
     out['bag_counts'] = {'joint_states': rec.get('/joint_states'),
                          'drive_command': rec.get('/drive/command'), 'steps': steps}

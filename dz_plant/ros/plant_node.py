@@ -135,7 +135,7 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         self._margin_ns = int(values['spin_margin_us'] * 1000)
         self.late_ticks = 0        # realtime ticks that started more than one period late
         self.missed_commands = 0   # realtime ticks with no fresh answer to the previous state
-        self.overruns = 0          # realtime schedule re-anchored after a stall > 20 ms
+        self.overruns = 0          # realtime periods stepped unpublished after a stall > 20 ms
         self.error: str | None = None
         self.exit_code = EXIT_OK
         self.fault: str | None = None

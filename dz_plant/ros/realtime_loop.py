@@ -24,7 +24,7 @@ from dz_plant.rt import KeepAwake, apply_placement
 
 __all__ = ['RealtimeLoop']
 
-#: Re-anchor the realtime schedule when a tick is this late (ns), rather than catching up.
+#: A tick this late (ns) steps the plant over the periods that passed instead of catching up.
 _MAX_BEHIND_NS = 20_000_000
 
 
@@ -89,13 +89,15 @@ class RealtimeLoop:
             # and spin to it: sleep overshoot is the latency tail (p99 70-168 us measured).
             self._await_answer(waitset, deadline - self._margin_ns)
             now = time.monotonic_ns()
-            behind = now - deadline
-            if behind > _MAX_BEHIND_NS:
-                # Far behind (the host stalled us): re-anchor the wall schedule instead of
-                # running a burst of back-to-back ticks. Sim time stays exactly k dt.
-                self.overruns += 1
-                start += behind
-                deadline += behind
+            # Far behind (the host stalled us for 20 ms or more): no burst of back-to-back
+            # ticks to catch up. The periods that passed are stepped on with the drive's rule
+            # (the motor does not wait for a stalled loop) and not published, and the schedule
+            # stays on its grid. Before, the schedule was re-anchored: the plant's time slipped
+            # behind the wall clock (rate 1,996.5 Hz, 0.18% slow, median of 3 30 s runs) and
+            # the stall was in no figure (the jitter counted from the new anchor). Below 20 ms
+            # the loop catches up: skipping every tick a period late cost on-time 0.9963-0.9976
+            # against 0.9999 for no clear jitter gain (docs/RELIABILITY.md).
+            skip = (now - deadline) // period if now - deadline > _MAX_BEHIND_NS else 0
             if deadline - now > self._margin_ns:
                 time.sleep((deadline - now - self._margin_ns) / 1e9)
             while (now := time.monotonic_ns()) < deadline:
@@ -117,15 +119,38 @@ class RealtimeLoop:
                     self.get_logger().warning(
                         'watchdog: no fresh command, torque off' if self.watchdog.torque_off
                         else 'watchdog: fresh commands, torque on')
-                fresh = self.gate.fresh(current, self.max_command_age)
                 enabled = not self.watchdog.torque_off and self.fault is None
+                if skip:
+                    skip = self._step_unpublished(skip, enabled)
+                fresh = self.gate.fresh(self.sim.step_index, self.max_command_age)
                 self.sim.step(self._voltage if fresh else 0.0, enabled=enabled)
                 self._publish_state()
                 done = self._done()
             if done:
                 self._finish()
                 break
-            k += 1
+            k += 1 + skip
+
+    def _step_unpublished(self, periods: int, enabled: bool) -> int:
+        """Step the simulator over ``periods`` sample periods that passed during a stall,
+        each with the drive's rule (the newest command while fresh, else 0 V), publishing
+        nothing; never past the run's last sample. Each is an overrun and a period without a
+        fresh answer (missed, in the on-time ratio); the grid rate keeps them.
+
+        Returns:
+            The periods stepped.
+        """
+        if self._epoch and self.duration_s > 0.0:
+            last = round(self.duration_s * 1e9) // self.period_ns
+            periods = max(0, min(periods, last - self.sim.step_index - 1))
+        for _ in range(periods):
+            fresh = self.gate.fresh(self.sim.step_index, self.max_command_age)
+            self.sim.step(self._voltage if fresh else 0.0, enabled=enabled)
+        self.overruns += periods
+        self.missed_commands += periods
+        self._stats.skip(periods)
+        self._window.skip(periods)
+        return periods
 
     def _await_answer(self, waitset: Any, until_ns: int) -> None:
         """Take commands until the answer to the current state is in, or ``until_ns``."""

@@ -164,11 +164,14 @@ def test_realtime_run_summary_agrees_with_exit_code_and_bag(tmp_path):
     assert set(rt['cpu_percent']) == {'plant', 'controller', 'run'}
     # Each measured, the plant's too when it ended before dz-run's last look (it was null).
     assert all(isinstance(v, float) for v in rt['cpu_percent'].values()), rt['cpu_percent']
-    # The bag starts at sample 0 (the reset) and holds states 0..N and every answer.
+    # The bag starts at sample 0 (the reset) and holds states 0..N and every answer, but the
+    # periods the plant stepped unpublished after a stall over 20 ms (overruns).
     reader = BagReader(out)
     states = [header_stamp_ns(m.data) for m in reader.messages(['/joint_states'])]
-    assert states[0] == 0 and len(states) == 6001
-    assert np.all(np.diff(states) == 500_000)
+    assert states[0] == 0 and len(states) == 6001 - rt['overruns'], rt
+    gaps = np.diff(states)
+    assert np.all(gaps % 500_000 == 0) and np.all(gaps > 0)
+    assert int(np.sum(gaps // 500_000 - 1)) == rt['overruns'], rt
     commands = sum(1 for _ in reader.messages(['/drive/command']))
     assert abs(commands + rt['skipped_states'] - 6001) <= 1, (commands, rt['skipped_states'])
     # Never diverged: a loop that cannot keep up faults (exit 4) instead.
@@ -238,3 +241,32 @@ def test_controller_rejects_malformed_and_non_finite_states_and_keeps_running(co
     finally:
         ctrl.destroy_node()
         node.destroy_node()
+
+
+def test_a_stall_is_stepped_on_not_caught_up(context):
+    """After a stall (over 20 ms) the plant steps over the periods that passed with the
+    drive's rule (the motor does not wait) and publishes nothing for them; they are overruns
+    and missed periods, and the grid rate keeps them. The physics equals the same steps taken
+    one by one, and the run's last sample is never passed."""
+    from dz_plant.ros.plant_node import PlantNode
+    params = {'clock_mode': 'realtime', 'duration_s': 0.005}  # 10 samples
+    plant = PlantNode(parameter_overrides=params, context=context)
+    twin = PlantNode('twin', parameter_overrides=params, context=context)
+    try:
+        for node in (plant, twin):
+            node._voltage = 0.3
+            node.gate.newest_step = 0   # the answer to state 0 is in
+        assert plant._step_unpublished(5, enabled=True) == 5
+        # The rule per period: fresh for max_command_age (4) states after the answer, then 0 V.
+        for _ in range(5):
+            fresh = twin.gate.fresh(twin.sim.step_index, twin.max_command_age)
+            twin.sim.step(0.3 if fresh else 0.0, enabled=True)
+        assert plant.sim.step_index == 5
+        assert np.array_equal(plant.sim.state, twin.sim.state)
+        assert (plant.overruns, plant.missed_commands, plant._stats.ticks) == (5, 5, 5)
+        # Near the end: capped so that the run's last sample is still a published tick.
+        assert plant._step_unpublished(100, enabled=True) == 4
+        assert plant.sim.step_index == 9 and plant.overruns == 9
+    finally:
+        plant.destroy_node()
+        twin.destroy_node()
