@@ -340,6 +340,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             bar.update(note=f'{name}: {time.monotonic() - t:.1f} s')
     except (DzServoError, OSError) as err:
         return report_error('dz-bench', err)
+    except Exception as err:  # noqa: BLE001 - a bench bug: said in one line, exit 1, no traceback
+        # (a None CPU figure once crashed a realtime section with a traceback).
+        return report_error('dz-bench', err)
     finally:
         bar.close()
     results['machine']['loadavg_end'] = os.getloadavg()
