@@ -119,7 +119,8 @@ def test_a_finished_run_leaves_no_ros_context_behind(tmp_path):
     from rclpy.context import Context
 
     def contexts() -> set[int]:
-        return {id(o) for o in gc.get_objects() if isinstance(o, Context)}
+        # type(), not isinstance(): some objects (numpy's BagObj) raise on __class__.
+        return {id(o) for o in gc.get_objects() if type(o) is Context}
 
     before = contexts()
     for i, record in enumerate((False, True)):
