@@ -527,7 +527,11 @@ def _faulty_loop(tmp_path: Path, context: Any, faults: dict[str, Any], duration_
                  tag: str = '') -> dict[str, Any]:
     """Realtime plant + controller (remapped) + injector as three processes; figures."""
     # No following-error fault here: this measures how tracking degrades under message faults.
+    # The plant ticks once the injector commands and the controller reads (wait_for_commander):
+    # streaming from its start, a 3 s run was mostly over before the controller's discovery of
+    # it (2.5 s after the plant's start, measured today), and the injector saw 100-861 answers.
     params = write_params(tmp_path / f'p{tag}.yaml', duration_s=duration_s,
+                          plant={'wait_for_commander': True},
                           controller={'following_error_limit': 0.0})
     args: list[str] = []
     for key, value in faults.items():
