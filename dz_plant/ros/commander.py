@@ -72,16 +72,16 @@ class NamedCommander:
         self.refresh()
         return True if gid in self.gids else False if gid in self.others else None
 
-    def refresh(self, force: bool = False) -> frozenset[bytes]:
-        """Ask the graph again (unless it was asked less than :data:`REFRESH_S` ago and not
-        ``force``); the GIDs found are added, none is removed (a publisher gone from the graph
-        sends nothing more anyway).
+    def refresh(self) -> frozenset[bytes]:
+        """Ask the graph again (unless it was asked less than :data:`REFRESH_S` ago); the GIDs
+        found are added, none is removed (a publisher gone from the graph sends nothing more
+        anyway).
 
         Returns:
             :attr:`gids`.
         """
         now = time.monotonic_ns()
-        if not force and now - self._asked_ns < REFRESH_S * 1e9:
+        if now - self._asked_ns < REFRESH_S * 1e9:
             return self.gids
         self._asked_ns = now
         try:

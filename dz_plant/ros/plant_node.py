@@ -246,9 +246,16 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         if self.state_tap is not None:  # the live view beside (dz_control.ros.live.tap)
             self.state_tap(stamp, position, velocity, effort)
 
+    def _end_step(self) -> int | None:
+        """The step at which the run is done (``duration_s`` from the epoch), ``None`` when
+        it runs until shut down."""
+        if not (self._epoch and self.duration_s > 0.0):
+            return None
+        return -(-round(self.duration_s * 1e9) // self.period_ns)
+
     def _done(self) -> bool:
-        return self._epoch and self.duration_s > 0.0 and self.sim.step_index * self.period_ns >= round(
-            self.duration_s * 1e9)
+        end = self._end_step()
+        return end is not None and self.sim.step_index >= end
 
     def _finish(self, error: str | None = None, code: int = EXIT_FAILED) -> None:
         self._running = False

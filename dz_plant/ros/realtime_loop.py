@@ -122,8 +122,7 @@ class RealtimeLoop:
                 enabled = not self.watchdog.torque_off and self.fault is None
                 if skip:
                     skip = self._step_unpublished(skip, enabled)
-                fresh = self.gate.fresh(self.sim.step_index, self.max_command_age)
-                self.sim.step(self._voltage if fresh else 0.0, enabled=enabled)
+                self._step_drive(enabled)
                 self._publish_state()
                 done = self._done()
             if done:
@@ -140,17 +139,22 @@ class RealtimeLoop:
         Returns:
             The periods stepped.
         """
-        if self._epoch and self.duration_s > 0.0:
-            last = round(self.duration_s * 1e9) // self.period_ns
-            periods = max(0, min(periods, last - self.sim.step_index - 1))
+        end = self._end_step()
+        if end is not None:
+            periods = max(0, min(periods, end - self.sim.step_index - 1))
         for _ in range(periods):
-            fresh = self.gate.fresh(self.sim.step_index, self.max_command_age)
-            self.sim.step(self._voltage if fresh else 0.0, enabled=enabled)
+            self._step_drive(enabled)
         self.overruns += periods
         self.missed_commands += periods
         self._stats.skip(periods)
         self._window.skip(periods)
         return periods
+
+    def _step_drive(self, enabled: bool) -> None:
+        """One sample period of the drive: the newest command while it is fresh (it answers
+        one of the last ``max_command_age`` states), else 0 V."""
+        fresh = self.gate.fresh(self.sim.step_index, self.max_command_age)
+        self.sim.step(self._voltage if fresh else 0.0, enabled=enabled)
 
     def _await_answer(self, waitset: Any, until_ns: int) -> None:
         """Take commands until the answer to the current state is in, or ``until_ns``."""
