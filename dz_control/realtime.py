@@ -15,17 +15,25 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ['MIN_ON_TIME_RATIO', 'REALTIME_KEYS', 'format_realtime', 'realtime_summary']
+__all__ = ['MIN_ON_TIME_RATIO', 'REALTIME_KEYS', 'SATURATED_CPU_PERCENT', 'format_realtime',
+           'realtime_summary']
 
 #: Default ``run.min_on_time_ratio``: the diagnostics' WARN threshold.
 MIN_ON_TIME_RATIO = 0.95
+
+#: Plant + controller CPU (% of one CPU) at which their shared CPU counts as saturated. They
+#: held at 65-68% together (session 7's host: 0.9996-0.9999 on time); on a host about four
+#: times slower (a bare rclpy round trip p50 292 against 77 us) they took 95-98% and held
+#: 0.57-0.94 (session 8). Above 90% the kernel's RT throttling (950 ms of FIFO per second)
+#: and the DDS threads leave no room: a run that did not hold there says so, as its cause.
+SATURATED_CPU_PERCENT = 90.0
 
 #: Keys of the ``realtime`` object, in order (besides ``held``, ``failures``, ``reasons``).
 REALTIME_KEYS = ('on_time_ratio', 'latency_p50_us', 'latency_p99_us', 'jitter_p50_us',
                  'jitter_p99_us', 'jitter_max_us',
                  'rate_hz', 'ticks', 'missed', 'stale', 'rejected', 'foreign_commands',
                  'skipped_states', 'foreign_states', 'torque_off_events', 'late_ticks',
-                 'overruns', 'cpu_percent', 'placement')
+                 'overruns', 'cpu_percent', 'cpu_saturated', 'placement')
 
 _PLANT_KEYS = {'on_time_ratio': 'on_time_ratio', 'latency_p50_us': 'latency_p50_us',
                'latency_p99_us': 'latency_p99_us', 'jitter_p50_us': 'jitter_p50_us',
@@ -84,6 +92,10 @@ def realtime_summary(plant: Mapping[str, str], controller: Mapping[str, str],
                           for k, v in cpu_percent.items()}
     out['placement'] = {'plant': plant.get('placement'),
                         'controller': controller.get('placement')}
+    out['cpu_saturated'] = _saturated(out['cpu_percent'], out['placement'])
+    if out['cpu_saturated'] is None:
+        reasons['cpu_saturated'] = ('plant and controller do not share one CPU (placement '
+                                    'refused or cpu = -2), or a CPU time is missing')
     for key in ('missed', 'stale', 'rejected', 'foreign_commands', 'skipped_states',
                 'foreign_states', 'torque_off_events', 'late_ticks', 'overruns'):
         if out[key] is not None and out[key] < 0:
@@ -107,6 +119,17 @@ def realtime_summary(plant: Mapping[str, str], controller: Mapping[str, str],
     return out
 
 
+def _saturated(cpu: Mapping[str, float | None],
+               placement: Mapping[str, str | None]) -> bool | None:
+    """Whether plant and controller, pinned to one CPU, took :data:`SATURATED_CPU_PERCENT` of
+    it or more; ``None`` when they were not placed together or a CPU time is missing."""
+    plant, controller = cpu.get('plant'), cpu.get('controller')
+    if plant is None or controller is None or placement.get('plant') != 'ok' \
+            or placement.get('controller') != 'ok':
+        return None
+    return plant + controller >= SATURATED_CPU_PERCENT
+
+
 def format_realtime(rt: Mapping[str, Any]) -> list[str]:
     """The first lines of a realtime run's summary: whether it held, and the figures."""
     def f(key: str, fmt: str) -> str:
@@ -127,4 +150,14 @@ def format_realtime(rt: Mapping[str, Any]) -> list[str]:
             [f'  FOREIGN: {f("foreign_commands", "d")} command(s) from another commander '
              f'(not applied), {f("foreign_states", "d")} state(s) from another plant (not '
              'answered): another node on this ROS domain']
-            if rt.get('foreign_commands') or rt.get('foreign_states') else [])
+            if rt.get('foreign_commands') or rt.get('foreign_states') else []) + (
+            [f'  CAUSE: plant + controller used {_cpu_sum(rt):.0f}% of the one CPU they share: '
+             f'this host does not give the loop enough CPU at {f("rate_hz", ".0f")} Hz '
+             "(dz-bench's platform_baseline_round_trip shows what it gives a bare round trip; "
+             'see docs/RELIABILITY.md)']
+            if rt.get('cpu_saturated') and not rt.get('held') else [])
+
+
+def _cpu_sum(rt: Mapping[str, Any]) -> float:
+    cpu = rt.get('cpu_percent', {})
+    return float(cpu.get('plant') or 0.0) + float(cpu.get('controller') or 0.0)

@@ -188,13 +188,25 @@ class KeepAwake:
 
     Attributes:
         refused: Why it is not held (``None`` when held).
+        ineffective: Why, held, it changes nothing on this host (``None`` when it works): only
+            a cpuidle governor reads the request, and a guest without a cpuidle driver
+            (``current_driver`` = ``none``, seen in session 8) idles with ``HLT`` regardless.
     """
 
     PATH = '/dev/cpu_dma_latency'
+    DRIVER = '/sys/devices/system/cpu/cpuidle/current_driver'
 
     def __init__(self) -> None:
         self._file: BinaryIO | None = None
         self.refused: str | None = None
+        self.ineffective: str | None = None
+        try:
+            with open(self.DRIVER, encoding='utf-8') as f:
+                if f.read().strip() == 'none':
+                    self.ineffective = ('no cpuidle driver: the CPU idles with HLT whatever '
+                                        f'{self.PATH} asks')
+        except OSError:
+            pass  # no cpuidle in sysfs at all: nothing to say either way
         try:
             f = open(self.PATH, 'wb', buffering=0)  # noqa: SIM115 - held for the object's life
             f.write(struct.pack('i', 0))

@@ -436,6 +436,8 @@ def main(args: list[str] | None = None) -> int:
     if not node.lockstep:
         if node._values['keep_awake']:
             keep_awake = KeepAwake()
+            if keep_awake.ineffective:
+                node.get_logger().info(f'keep_awake: {keep_awake.ineffective}')
         again: list[Any] = []
 
         def place_again() -> None:

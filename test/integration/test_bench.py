@@ -11,7 +11,8 @@ REQUIRED = {
     'realtime': ('rate_hz', 'jitter_p50_us', 'jitter_p99_us', 'jitter_max_us', 'latency_p50_us',
                  'latency_p99_us', 'on_time_ratio', 'late_ticks', 'cpu_percent', 'missed',
                  'stale', 'skipped_states', 'torque_off_events', 'rmse_ratio_to_lockstep',
-                 'under_cpu_hog', 'platform_baseline', 'outcomes', 'bag_consistent'),
+                 'under_cpu_hog', 'platform_baseline', 'platform_baseline_round_trip', 'outcomes',
+                 'bag_consistent'),
     'lockstep': ('steps_per_s', 'realtime_factor', 'deterministic',
                  'plant_with_trivial_responder_steps_per_s'),
     'offline': ('single_run_realtime_factor', 'per_sample_us', 'batch_run_seconds_per_s',
@@ -47,3 +48,17 @@ def test_dz_bench_writes_every_figure(tmp_path):
     for key in ('single_run_realtime_factor', 'per_sample_us', 'batch_run_seconds_per_s'):
         entry = figures['offline'][key]
         assert entry['min'] <= entry['median'] <= entry['max'], key
+
+
+@pytest.mark.realtime
+def test_platform_round_trip_answers_every_ping_and_reports_it_as_the_loop_is_reported():
+    """The bare 2 kHz round trip (dz-bench's platform_baseline_round_trip) runs between two
+    processes and reports its figures; judged loosely (wall clock on a shared host)."""
+    from dz_control.tools.bench.round_trip import ROUND_TRIP_FIGURES, platform_round_trip
+    trip = platform_round_trip(1.0)
+    assert 'error' not in trip, trip
+    assert set(ROUND_TRIP_FIGURES) <= set(trip) and isinstance(trip['placement'], str)
+    assert 0.5 < trip['on_time_ratio'] <= 1.0, trip       # the echo answers in-period
+    assert 0.0 < trip['latency_p50_us'] <= trip['latency_p99_us'], trip
+    assert trip['jitter_p99_us'] >= 0.0 and 0.0 < trip['cpu_percent'] <= 200.0, trip
+    json.dumps(trip, allow_nan=False)

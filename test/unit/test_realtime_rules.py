@@ -124,6 +124,31 @@ def test_realtime_summary_not_held_is_said_first_with_the_reason():
     assert not faulted['held'] and faulted['failures'][0].startswith('drive fault')
 
 
+def test_a_saturated_shared_cpu_is_named_as_the_cause_only_when_it_was_shared_and_failed():
+    placed = {'placement': 'ok'}
+    slow = realtime_summary(_plant(on_time_ratio='0.93', missed_commands='1400'),
+                            dict(placed, skipped_states='0'),
+                            {'plant': 48.2, 'controller': 50.4, 'run': 48.5})
+    assert slow['cpu_saturated'] is True and not slow['held']
+    lines = format_realtime(slow)
+    assert lines[0].startswith('REALTIME NOT HELD') and any(
+        line.startswith('  CAUSE: plant + controller used 99% of the one CPU') for line in lines)
+    # 65% together held on a faster host: not saturated, no cause line.
+    fine = realtime_summary(_plant(on_time_ratio='0.93'), dict(placed, skipped_states='0'),
+                            {'plant': 33.0, 'controller': 32.0})
+    assert fine['cpu_saturated'] is False and not any('CAUSE' in x for x in format_realtime(fine))
+    # Held at 95%: the figures speak, no cause is invented.
+    held = realtime_summary(_plant(), dict(placed, skipped_states='0'),
+                            {'plant': 50.0, 'controller': 45.0})
+    assert held['held'] and held['cpu_saturated'] and not any(
+        'CAUSE' in x for x in format_realtime(held))
+    # Not on one CPU (placement refused): unknown, with the reason; strict JSON throughout.
+    apart = realtime_summary(_plant(placement='SCHED_FIFO not permitted'),
+                             dict(placed, skipped_states='0'), {'plant': 60.0, 'controller': 60.0})
+    assert apart['cpu_saturated'] is None and 'cpu_saturated' in apart['reasons']
+    json.dumps([slow, fine, held, apart], allow_nan=False)
+
+
 def test_missing_diagnostics_give_null_with_a_reason_never_nan_or_negative():
     rt = realtime_summary({}, {}, {'plant': None})
     assert rt['on_time_ratio'] is None and rt['skipped_states'] is None
@@ -201,6 +226,18 @@ def test_keep_awake_holds_or_says_why():
     finally:
         k.close()
     assert not k.held
+
+
+def test_keep_awake_says_when_the_host_has_no_cpuidle_driver_to_obey_it(tmp_path, monkeypatch):
+    for driver, expected in (('none\n', True), ('haltpoll\n', False)):
+        path = tmp_path / f'driver-{expected}'
+        path.write_text(driver)
+        monkeypatch.setattr(KeepAwake, 'DRIVER', str(path))
+        k = KeepAwake()
+        k.close()
+        assert bool(k.ineffective) is expected, driver
+        if expected:
+            assert 'HLT' in k.ineffective
 
 
 def test_foreign_traffic_is_said_in_the_first_lines_only_when_there_is_some():

@@ -59,6 +59,7 @@ from dz_control.tools.bench.offline import (
     bench_startup,
     bench_thread_scaling,
 )
+from dz_control.tools.bench.round_trip import ROUND_TRIP_FIGURES, platform_round_trip
 from dz_plant.errors import DzServoError
 from dz_plant.rt import set_realtime_priority
 
@@ -84,6 +85,16 @@ def _pmsm_c4(duration_s: float, clock_mode: str) -> dict[str, dict[str, Any]]:
     sections['plant'].update(clock_mode=clock_mode, duration_s=duration_s)
     sections['run']['duration_s'] = duration_s
     return sections
+
+
+def _round_trips(trips: list[dict[str, Any]]) -> dict[str, Any]:
+    """The bare round trips' figures (:func:`platform_round_trip`), with what failed."""
+    done = [t for t in trips if 'error' not in t]
+    out: dict[str, Any] = {k: spread([t[k] for t in done if t[k] is not None])
+                           for k in ROUND_TRIP_FIGURES}
+    out['placement'] = [t.get('placement') for t in done]
+    out['errors'] = [t['error'] for t in trips if 'error' in t]
+    return out
 
 
 def _collect(runs: list[dict[str, float]]) -> dict[str, Any]:
@@ -132,12 +143,13 @@ def bench_realtime(duration_s: float = 30.0, repeats: int = 3,
     module docstring): medians and spread over ``repeats``, the platform baselines measured in
     the same run, the RMSE beside the lockstep RMSE of the same scenario, and ``hog_repeats``
     runs beside a one-core CPU hog, which must hold or fault, never diverge."""
-    baseline, busy, runs, hogged = [], [], [], []
+    baseline, busy, trips, runs, hogged = [], [], [], [], []
     lockstep = run_scenario('pmsm', _pmsm_c4(duration_s, 'lockstep')).summary['tracking_rmse']
     with tempfile.TemporaryDirectory(prefix='dz-bench-') as tmp:
         for _ in range(repeats):
             baseline.append(platform_lateness())
             busy.append(platform_lateness(busy=True))
+            trips.append(platform_round_trip())
             runs.append(realtime_once(_pmsm_c4(duration_s, 'realtime'), Path(tmp)))
         for _ in range(hog_repeats):
             hogged.append(realtime_once(_pmsm_c4(duration_s, 'realtime'), Path(tmp), hog=True))
@@ -167,6 +179,7 @@ def bench_realtime(duration_s: float = 30.0, repeats: int = 3,
                              if k in r} for r in hogged]
     out['platform_baseline'] = _collect(baseline)
     out['platform_baseline_busy_wait'] = _collect(busy)
+    out['platform_baseline_round_trip'] = _round_trips(trips)
     out['duration_s'] = duration_s
     return out
 

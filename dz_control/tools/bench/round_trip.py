@@ -1,0 +1,218 @@
+"""Platform baseline of the realtime loop's own mechanism: a 2 kHz raw-CDR round trip between
+two rclpy processes on one CPU, placed as the plant and the controller are, with no physics,
+no control law, no recorder and no analysis topic.
+
+The sleep-loop baseline (:func:`dz_control.tools.bench.cli.platform_lateness`) says whether
+the host wakes a thread on time. This one says what the host gives the loop's transport: if
+this bare round trip is not on time at 2 kHz, no design of the nodes' own work can be, and the
+realtime figures are read against it. On the hosts of sessions 4-7 the loop's figures stayed
+within its reach (on-time 0.9996-0.9999 against this mechanism's 0.9984-0.9996 in the
+issue's prototype); on a host where a raw publish to another process costs 80-100 us of CPU
+the loop cannot fit in a period, and this figure shows it.
+
+The pinger is a thread of the calling process at the plant tick's priority (80, DDS threads
+84); the echo is a child process (``python -m dz_control.tools.bench.round_trip``) at the
+controller's (85, DDS threads 90). Both are pinned to the last CPU. Where the host refuses
+the placement it runs unplaced and says so in ``placement``.
+"""
+from __future__ import annotations
+
+import os
+import struct
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+__all__ = ['ROUND_TRIP_FIGURES', 'platform_round_trip']
+
+#: The numeric figures of :func:`platform_round_trip`.
+ROUND_TRIP_FIGURES = ('on_time_ratio', 'latency_p50_us', 'latency_p99_us', 'jitter_p99_us',
+                      'cpu_percent')
+
+_PERIOD_NS = 500_000
+_MARGIN_NS = 50_000
+#: The ping's sequence number, in the stamp of a one-joint JointState (after the 4-byte CDR
+#: header): the bytes on the wire are the loop's own (76 bytes).
+_SEQ = struct.Struct('<q')
+
+
+def _template() -> bytes:
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    msg = JointState(name=['motor'], position=[0.0], velocity=[0.0], effort=[0.0])
+    return serialize_message(msg)
+
+
+def _ping(template: bytes, seq: int) -> bytes:
+    data = bytearray(template)
+    _SEQ.pack_into(data, 4, seq)
+    return bytes(data)  # Publisher.publish takes bytes, not bytearray
+
+
+def _seq(data: bytes) -> int:
+    return int(_SEQ.unpack_from(data, 4)[0])
+
+
+def _node(name: str) -> tuple[Any, Any, Any, Any, Any]:
+    """rclpy, a private context, a node on it, the message type and the loop's QoS."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from dz_plant.ros.qos import REALTIME_QOS
+    context = rclpy.Context()
+    rclpy.init(context=context, args=[])
+    node = rclpy.create_node(name, context=context)
+    return rclpy, context, node, JointState, REALTIME_QOS
+
+
+def _wait(context: Any, sub: Any, waitset: Any, timeout_ns: int) -> None:
+    with context.handle, sub.handle:
+        waitset.clear_entities()
+        waitset.add_subscription(sub.handle)
+        waitset.wait(max(timeout_ns, 0))
+
+
+def _echo(seconds: float) -> int:
+    """The child: answer each ping with the same bytes, for ``seconds`` after the first."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    from dz_plant.ros.take import take
+    from dz_plant.rt import apply_placement, freeze_heap
+    rclpy, context, node, msg_type, qos = _node('dz_bench_echo')
+    pub = node.create_publisher(msg_type, 'dz_bench/pong', qos)
+    sub = node.create_subscription(msg_type, 'dz_bench/ping', lambda _m: None, qos, raw=True)
+    waitset = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
+    freeze_heap()
+    first = None
+    placed = 0
+    while first is None or time.monotonic() - first < seconds + 2.0:
+        taken = take(sub)
+        if taken is None:
+            _wait(context, sub, waitset, 5_000_000)
+            continue
+        pub.publish(taken[0])
+        if first is None:
+            first = time.monotonic()
+        if placed < 3 and time.monotonic() - first > 0.5 * placed:
+            # As the controller: placed after the peer matched, again as discovery adds threads.
+            apply_placement([threading.get_native_id()], 85, 90, -1)
+            placed += 1
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+    return 0
+
+
+def platform_round_trip(seconds: float = 5.0) -> dict[str, Any]:
+    """Run the bare round trip at 2 kHz for ``seconds`` and report it as the loop is reported.
+
+    Returns:
+        ``on_time_ratio`` (ticks whose pong came back before the next tick), ``latency_p50_us``
+        / ``latency_p99_us`` (ping publish to pong taken), ``jitter_p99_us`` (tick lateness),
+        ``cpu_percent`` of the pinging process, ``placement`` (what the host refused, or
+        ``'ok'``), or ``error`` when the echo never answered.
+    """
+    from dz_plant.ros.take import take
+    child = subprocess.Popen([sys.executable, '-m', __name__, str(seconds)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rclpy, context, node, msg_type, qos = _node('dz_bench_ping')
+    pub = node.create_publisher(msg_type, 'dz_bench/ping', qos)
+    sub = node.create_subscription(msg_type, 'dz_bench/pong', lambda _m: None, qos, raw=True)
+    result: dict[str, Any] = {}
+    try:
+        deadline = time.monotonic() + 30.0
+        while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
+            if time.monotonic() > deadline or child.poll() is not None:
+                return {'error': 'the echo process never matched'}
+            time.sleep(0.01)
+        # Warm the path (discovery of the reverse direction) before counting.
+        template = _template()
+        seq = 0
+        answered = False
+        while not answered and time.monotonic() < deadline:
+            seq += 1
+            pub.publish(_ping(template, -seq))
+            time.sleep(0.01)
+            answered = take(sub) is not None
+        if not answered:
+            return {'error': 'the echo process never answered'}
+        result = _ping_loop(context, pub, sub, template, seconds)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        try:
+            child.wait(timeout=seconds + 10.0)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+    return result
+
+
+def _ping_loop(context: Any, pub: Any, sub: Any, template: bytes,
+               seconds: float) -> dict[str, Any]:
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    from dz_plant.ros.take import take
+    from dz_plant.rt import apply_placement, freeze_heap
+    out: dict[str, Any] = {}
+
+    def loop() -> None:
+        notes = apply_placement([threading.get_native_id()], 80, 84, -1)
+        freeze_heap()
+        waitset = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
+        n = int(seconds * 1e9 // _PERIOD_NS)
+        sent = np.zeros(n, np.int64)
+        back = np.full(n, -1, np.int64)
+        on_time = np.zeros(n, bool)
+        late = np.zeros(n, np.int64)
+        cpu0 = time.process_time()
+        start = time.monotonic_ns() + _PERIOD_NS
+        for k in range(n):
+            deadline = start + k * _PERIOD_NS
+            # As the plant's tick: wait for the answer to the last ping, sleep to the margin,
+            # spin to the deadline.
+            while k and back[k - 1] < 0:
+                taken = take(sub)
+                if taken is not None:
+                    i = _seq(taken[0])
+                    if 0 <= i < n:
+                        back[i] = time.monotonic_ns()
+                    continue
+                remaining = deadline - _MARGIN_NS - time.monotonic_ns()
+                if remaining <= 0:
+                    break
+                _wait(context, sub, waitset, remaining)
+            now = time.monotonic_ns()
+            if deadline - now > _MARGIN_NS:
+                time.sleep((deadline - now - _MARGIN_NS) / 1e9)
+            while (now := time.monotonic_ns()) < deadline:
+                time.sleep(0)
+            late[k] = now - deadline
+            if k:
+                on_time[k - 1] = back[k - 1] >= 0
+            sent[k] = time.monotonic_ns()
+            pub.publish(_ping(template, k))
+            if k == 1000:  # discovery threads made after the first placement
+                notes = apply_placement([threading.get_native_id()], 80, 84, -1)
+        cpu = time.process_time() - cpu0
+        wall = (time.monotonic_ns() - start) * 1e-9
+        ok = back >= 0
+        lat = (back[ok] - sent[ok]) / 1e3
+        out.update(on_time_ratio=float(on_time[:-1].mean()),
+                   latency_p50_us=float(np.percentile(lat, 50)) if lat.size else None,
+                   latency_p99_us=float(np.percentile(lat, 99)) if lat.size else None,
+                   jitter_p99_us=float(np.percentile(late / 1e3, 99)),
+                   cpu_percent=round(100.0 * cpu / wall, 1),
+                   placement='; '.join(notes) or 'ok')
+
+    t = threading.Thread(target=loop, name='dz-bench-ping')
+    t.start()
+    t.join()
+    return out
+
+
+if __name__ == '__main__':
+    sys.exit(_echo(float(sys.argv[1]) if len(sys.argv) > 1 else 5.0))
