@@ -54,7 +54,7 @@ def test_dz_bench_writes_every_figure(tmp_path):
 def test_platform_round_trip_answers_every_ping_and_reports_it_as_the_loop_is_reported():
     """The bare 2 kHz round trip (dz-bench's platform_baseline_round_trip) runs between two
     processes and reports its figures; judged loosely (wall clock on a shared host)."""
-    from dz_control.tools.bench.round_trip import ROUND_TRIP_FIGURES, platform_round_trip
+    from dz_control.ros.round_trip import ROUND_TRIP_FIGURES, platform_round_trip
     trip = platform_round_trip(1.0)
     assert 'error' not in trip, trip
     assert set(ROUND_TRIP_FIGURES) <= set(trip) and isinstance(trip['placement'], str)

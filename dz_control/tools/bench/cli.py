@@ -43,6 +43,7 @@ from dz_control.errors import report_error
 from dz_control.fileio import check_writable, write_json_atomic
 from dz_control.progress import Progress
 from dz_control.ros.compose import run_scenario
+from dz_control.ros.round_trip import ROUND_TRIP_FIGURES, platform_round_trip
 from dz_control.ros.probes import (
     REALTIME_FIGURES,
     lockstep_trivial_once,
@@ -59,7 +60,6 @@ from dz_control.tools.bench.offline import (
     bench_startup,
     bench_thread_scaling,
 )
-from dz_control.tools.bench.round_trip import ROUND_TRIP_FIGURES, platform_round_trip
 from dz_plant.errors import DzServoError
 from dz_plant.rt import set_realtime_priority
 

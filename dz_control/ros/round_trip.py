@@ -2,22 +2,20 @@
 two rclpy processes on one CPU, placed as the plant and the controller are, with no physics,
 no control law, no recorder and no analysis topic.
 
-The sleep-loop baseline (:func:`dz_control.tools.bench.cli.platform_lateness`) says whether
-the host wakes a thread on time. This one says what the host gives the loop's transport: if
-this bare round trip is not on time at 2 kHz, no design of the nodes' own work can be, and the
-realtime figures are read against it. On the hosts of sessions 4-7 the loop's figures stayed
-within its reach (on-time 0.9996-0.9999 against this mechanism's 0.9984-0.9996 in the
-issue's prototype); on a host where a raw publish to another process costs 80-100 us of CPU
-the loop cannot fit in a period, and this figure shows it.
+dz-bench's sleep-loop baseline says whether the host wakes a thread on time. This one says
+what the host gives the loop's transport: where this bare round trip is slow or late at 2 kHz,
+no design of the nodes' own work can do better, and the realtime figures are read against it.
+The issue's prototype of this mechanism measured latency p50 63-77 us on the host the targets
+were set on; session 8's host gave 292 us, and there the full loop's two processes took
+95-98% of their CPU and did not hold (docs/RELIABILITY.md).
 
 The pinger is a thread of the calling process at the plant tick's priority (80, DDS threads
-84); the echo is a child process (``python -m dz_control.tools.bench.round_trip``) at the
+84); the echo is a child process (``python -m dz_control.ros.round_trip``) at the
 controller's (85, DDS threads 90). Both are pinned to the last CPU. Where the host refuses
 the placement it runs unplaced and says so in ``placement``.
 """
 from __future__ import annotations
 
-import os
 import struct
 import subprocess
 import sys
