@@ -64,6 +64,39 @@ def context() -> Iterator[Any]:
         rclpy.try_shutdown(context=ctx)
 
 
+#: The bare round trip's latency p50 (us) above which this host cannot run the 2 kHz loop:
+#: the issue's prototype measured 63-77 us on the host the realtime targets were set on (the
+#: full loop held on-time 0.9996-0.9999 there); session 8's host gave 292 us, and the loop's
+#: two processes took 95-98% of their CPU and held 0.57-0.94 (docs/RELIABILITY.md).
+SLOW_ROUND_TRIP_US = 200.0
+_ROUND_TRIPS: list[dict[str, Any]] = []
+
+
+def realtime_host_or_skip() -> dict[str, Any]:
+    """Skip the calling test when this host cannot run the 2 kHz loop at all, as measured by
+    the bare round trip between two processes (:mod:`dz_control.ros.round_trip`; the better
+    of two 1 s runs, measured once per session). For tests whose subject needs the loop to
+    hold (tracking, ownership judged by tracking); those of a loop that fails (faults, hold or
+    fault under a hog) run everywhere. The skip names the figures, so it shows in ``-ra``.
+
+    Returns:
+        The round trip's figures (the better run) when the host can run the loop.
+    """
+    if not _ROUND_TRIPS:
+        from dz_control.ros.round_trip import platform_round_trip
+        trips = [platform_round_trip(1.0) for _ in range(2)]
+        ok = [t for t in trips if 'error' not in t]
+        _ROUND_TRIPS.append(min(ok, key=lambda t: t['latency_p50_us']) if ok else trips[0])
+    best = _ROUND_TRIPS[0]
+    if 'error' in best:
+        pytest.skip(f'bare round trip failed on this host: {best["error"]}')
+    if best['latency_p50_us'] > SLOW_ROUND_TRIP_US or best['on_time_ratio'] < 0.99:
+        pytest.skip(f'this host cannot run the 2 kHz loop: bare round trip latency p50 '
+                    f'{best["latency_p50_us"]:.0f} us (> {SLOW_ROUND_TRIP_US:.0f}), on-time '
+                    f'{best["on_time_ratio"]:.4f}, {best["cpu_percent"]:.0f}% CPU for one side')
+    return best
+
+
 def spin_until(executor: Any, predicate: Callable[[], bool], timeout_s: float) -> bool:
     """Spin ``executor`` until ``predicate()`` holds or ``timeout_s`` (wall) passes."""
     deadline = time.monotonic() + timeout_s

@@ -9,13 +9,14 @@ The issue's prototype of this mechanism measured latency p50 63-77 us on the hos
 were set on; session 8's host gave 292 us, and there the full loop's two processes took
 95-98% of their CPU and did not hold (docs/RELIABILITY.md).
 
-The pinger is a thread of the calling process at the plant tick's priority (80, DDS threads
-84); the echo is a child process (``python -m dz_control.ros.round_trip``) at the
-controller's (85, DDS threads 90). Both are pinned to the last CPU. Where the host refuses
+The pinger is a child process (``python -m dz_control.ros.round_trip ping``) whose loop thread
+has the plant tick's priority (80, DDS threads 84); the echo, its child, has the controller's
+(85, DDS threads 90). Both are pinned to the last CPU. Where the host refuses
 the placement it runs unplaced and says so in ``placement``.
 """
 from __future__ import annotations
 
+import json
 import struct
 import subprocess
 import sys
@@ -31,6 +32,8 @@ __all__ = ['ROUND_TRIP_FIGURES', 'platform_round_trip']
 ROUND_TRIP_FIGURES = ('on_time_ratio', 'latency_p50_us', 'latency_p99_us', 'jitter_p99_us',
                       'cpu_percent')
 
+#: This module, for its child processes (``__name__`` is ``'__main__'`` in a child run with -m).
+_MODULE = 'dz_control.ros.round_trip'
 _PERIOD_NS = 500_000
 _MARGIN_NS = 50_000
 #: The ping's sequence number, in the stamp of a one-joint JointState (after the 4-byte CDR
@@ -45,7 +48,7 @@ def _template() -> bytes:
     return serialize_message(msg)
 
 
-def _ping(template: bytes, seq: int) -> bytes:
+def _ping_bytes(template: bytes, seq: int) -> bytes:
     data = bytearray(template)
     _SEQ.pack_into(data, 4, seq)
     return bytes(data)  # Publisher.publish takes bytes, not bytearray
@@ -107,14 +110,38 @@ def _echo(seconds: float) -> int:
 def platform_round_trip(seconds: float = 5.0) -> dict[str, Any]:
     """Run the bare round trip at 2 kHz for ``seconds`` and report it as the loop is reported.
 
+    Both sides are child processes (``python -m dz_control.ros.round_trip``): the placement
+    sets every thread of a process, so the caller's own threads must not be in one (a first
+    version pinged from the calling thread, and left dz-bench's whole process under
+    SCHED_FIFO on the loop's CPU for the runs after it).
+
     Returns:
         ``on_time_ratio`` (ticks whose pong came back before the next tick), ``latency_p50_us``
         / ``latency_p99_us`` (ping publish to pong taken), ``jitter_p99_us`` (tick lateness),
         ``cpu_percent`` of the pinging process, ``placement`` (what the host refused, or
         ``'ok'``), or ``error`` when the echo never answered.
     """
+    try:
+        done = subprocess.run([sys.executable, '-m', _MODULE, 'ping', str(seconds)],
+                              capture_output=True, text=True, timeout=seconds + 60.0,
+                              check=False)
+    except subprocess.TimeoutExpired:
+        return {'error': f'the round trip did not end within {seconds + 60.0:.0f} s'}
+    lines = done.stdout.strip().splitlines()
+    try:
+        result = json.loads(lines[-1]) if lines else None
+    except ValueError:
+        result = None
+    if not isinstance(result, dict):
+        return {'error': f'the round trip exited {done.returncode} without figures: '
+                         + (done.stderr.strip().splitlines() or ['no output'])[-1]}
+    return result
+
+
+def _ping(seconds: float) -> dict[str, Any]:
+    """The pinging child: start the echo, match, warm the path, run the loop."""
     from dz_plant.ros.take import take
-    child = subprocess.Popen([sys.executable, '-m', __name__, str(seconds)],
+    child = subprocess.Popen([sys.executable, '-m', _MODULE, 'echo', str(seconds)],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy, context, node, msg_type, qos = _node('dz_bench_ping')
     pub = node.create_publisher(msg_type, 'dz_bench/ping', qos)
@@ -132,7 +159,7 @@ def platform_round_trip(seconds: float = 5.0) -> dict[str, Any]:
         answered = False
         while not answered and time.monotonic() < deadline:
             seq += 1
-            pub.publish(_ping(template, -seq))
+            pub.publish(_ping_bytes(template, -seq))
             time.sleep(0.01)
             answered = take(sub) is not None
         if not answered:
@@ -192,7 +219,7 @@ def _ping_loop(context: Any, pub: Any, sub: Any, template: bytes,
             if k:
                 on_time[k - 1] = back[k - 1] >= 0
             sent[k] = time.monotonic_ns()
-            pub.publish(_ping(template, k))
+            pub.publish(_ping_bytes(template, k))
             if k == 1000:  # discovery threads made after the first placement
                 notes = apply_placement([threading.get_native_id()], 80, 84, -1)
         cpu = time.process_time() - cpu0
@@ -212,5 +239,14 @@ def _ping_loop(context: Any, pub: Any, sub: Any, template: bytes,
     return out
 
 
+def main(argv: list[str]) -> int:
+    """``python -m dz_control.ros.round_trip ping|echo SECONDS`` (the two child processes)."""
+    role, seconds = argv[0], float(argv[1])
+    if role == 'echo':
+        return _echo(seconds)
+    print(json.dumps(_ping(seconds), allow_nan=False), flush=True)
+    return 0
+
+
 if __name__ == '__main__':
-    sys.exit(_echo(float(sys.argv[1]) if len(sys.argv) > 1 else 5.0))
+    sys.exit(main(sys.argv[1:]))

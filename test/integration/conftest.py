@@ -2,6 +2,6 @@
 ``test/conftest.py`` (shared with the unit tests that start nodes)."""
 from __future__ import annotations
 
-from ..conftest import spin_until
+from ..conftest import realtime_host_or_skip, spin_until
 
-__all__ = ['spin_until']
+__all__ = ['realtime_host_or_skip', 'spin_until']

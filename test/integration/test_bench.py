@@ -54,8 +54,15 @@ def test_dz_bench_writes_every_figure(tmp_path):
 def test_platform_round_trip_answers_every_ping_and_reports_it_as_the_loop_is_reported():
     """The bare 2 kHz round trip (dz-bench's platform_baseline_round_trip) runs between two
     processes and reports its figures; judged loosely (wall clock on a shared host)."""
+    import os
+    import threading
+
     from dz_control.ros.round_trip import ROUND_TRIP_FIGURES, platform_round_trip
+    placed = (os.sched_getaffinity(0), os.sched_getscheduler(threading.get_native_id()))
     trip = platform_round_trip(1.0)
+    # Both sides are child processes: the caller keeps its CPUs and its scheduling (a first
+    # version pinged from the caller and left dz-bench under SCHED_FIFO on the loop's CPU).
+    assert (os.sched_getaffinity(0), os.sched_getscheduler(threading.get_native_id())) == placed
     assert 'error' not in trip, trip
     assert set(ROUND_TRIP_FIGURES) <= set(trip) and isinstance(trip['placement'], str)
     assert 0.5 < trip['on_time_ratio'] <= 1.0, trip       # the echo answers in-period

@@ -37,7 +37,7 @@ from dz_plant.ros.plant_node import PlantNode
 from dz_plant.ros.qos import REALTIME_QOS, STATE_QOS
 from dz_plant.ros.qos import ns_to_stamp, stamp_to_ns
 
-from .conftest import spin_until
+from .conftest import realtime_host_or_skip, spin_until
 
 ROOT = Path(__file__).resolve().parents[2]
 PERIOD_NS = 500_000
@@ -223,6 +223,17 @@ def bag_columns(path: Path) -> dict[str, dict[str, np.ndarray]]:
     return cols
 
 
+def _final_plant_status(path: Path) -> dict[str, str]:
+    """The plant's last diagnostics in the bag (its final counters: the recorder outlives it)."""
+    last: dict[str, str] = {}
+    for m in BagReader(path).messages(topics=['/diagnostics']):
+        for st in m.decode().status:
+            if st.name.startswith('plant:'):
+                last = {kv.key: kv.value for kv in st.values}
+    assert last, 'no plant diagnostics in the bag'
+    return last
+
+
 def _recorder_report(path: Path) -> dict[str, Any]:
     meta = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     return yaml.safe_load(meta['custom_data']['dz_servo.recorder'])
@@ -242,6 +253,9 @@ def recorder_proc(tmp_path: Path, name: str = 'bag', log: str = 'rec.log') -> Pr
 def test_controller_killed_watchdog_recorder_gap_and_restart(context, tmp_path):
     """SIGKILL the controller: torque off within command_timeout_s, diagnostics say so, the
     recorder keeps the states, a new controller resumes control, the bag shows the gap."""
+    # Its timing bounds and the restarted controller's tracking need a host that runs the
+    # loop: on session 8's slow one the restarted controller answered 112-501 of 8,000 states.
+    realtime_host_or_skip()
     timeout_s = 0.05
     # No following-error fault: the subject is the killed controller and the watchdog.
     params = write_params(tmp_path / 'p.yaml', plant={'command_timeout_s': timeout_s,
@@ -283,11 +297,15 @@ def test_controller_killed_watchdog_recorder_gap_and_restart(context, tmp_path):
     states, cmds, analysis = (cols['/joint_states'], cols['/drive/command'],
                               cols['/controller/analysis'])
     # The recorder kept the states through the kill: none missing that it does not report
-    # (and few at all: a loaded host can delay it beyond the 1 s publisher history).
+    # (and few at all: a loaded host can delay it beyond the 1 s publisher history). The
+    # periods the plant stepped over a stall of its own (its final `overruns`: never
+    # published, docs/RELIABILITY.md) are not the recorder's to keep: a fresh clone's suite
+    # had 8,010 such of 16,065 while the restarted controller came up beside the plant.
     missing = int((states['stamp'][-1] - states['stamp'][0]) // PERIOD_NS + 1
                   - states['stamp'].size)
     assert report['topics']['/joint_states']['stamp_gaps'] == missing, report
-    assert missing < 0.05 * states['stamp'].size, missing
+    overruns = int(_final_plant_status(tmp_path / 'bag')['overruns'])
+    assert 0 <= missing - overruns < 0.05 * states['stamp'].size, (missing, overruns)
     # The bag shows the gap: commands stop at the kill and resume after the restart.
     # (the last commands of the killed process may arrive just after kill_ns: in flight)
     last_before = cmds['log'][cmds['log'] < restart_ns].max()

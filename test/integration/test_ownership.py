@@ -29,6 +29,8 @@ from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.plant_node import PlantNode
 from dz_plant.ros.qos import STATE_QOS
 
+from .conftest import realtime_host_or_skip
+
 ROOT = Path(__file__).resolve().parents[2]
 JOIN_STEP = 100
 PERIOD_NS = 500_000
@@ -274,6 +276,7 @@ def _stop(proc: subprocess.Popen[str]) -> None:
 def test_realtime_rogue_commands_are_foreign_and_never_applied():
     """dz-run's realtime composition (plant and controller processes, the reset at sample
     0) beside a rogue process that joins once the plant streams."""
+    realtime_host_or_skip()  # judged by tracking: the loop must hold
     rogue = _start_rogue(1e308, 0)
     cpus = os.sched_getaffinity(0)
     try:
@@ -298,6 +301,7 @@ def test_realtime_rogue_racing_from_the_start_never_owns_the_drive():
     """A rogue already answering when the plant starts: before the named commander it won the
     drive's first command 3 of 4 times and drove the motor to 250 rad unfaulted. dz-run names
     its controller to the plant, so the rogue's commands are foreign from the first one."""
+    realtime_host_or_skip()  # judged by tracking: the loop must hold
     rogue = _start_rogue(5.0, 0, wait_seen=0)
     try:
         result = run_scenario('pmsm', _sections(3.0, 'realtime'), stall_timeout_s=20.0)

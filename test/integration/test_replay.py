@@ -93,10 +93,13 @@ def test_header_pacing_takes_the_sim_time_log_pacing_the_receive_time(context, t
     # subscriber's lag too (a Python executor takes about 5,000 messages/s): only the last
     # one's lower bound says something, that it did not come before its time.
     assert 0.75 < wall['header'] < 2.0 and last['header'] > 0.8, (wall, last)
-    # Log pacing alone is 0.1 s, but the reliable delivery to this Python subscriber bounds it
-    # from below (about 0.3 s for 1,600 messages; 0.48 s in a fresh clone's loaded test run):
-    # under 0.6 s it is still apart from header pacing, which cannot take under 0.75 s.
-    assert wall['log'] < 0.6, (wall, last)
+    # The pacing itself, without a subscriber to acknowledge (reliable delivery to this Python
+    # subscriber bounds a replay from below: 0.3 s for the 1,600 messages on a fast host,
+    # 0.89 s on session 8's slow one, where log pacing then took as long as header pacing).
+    alone = {pace: replay_bag(bag, pace=pace, topics=['joint_states'], wait_s=0.0).wall_s
+             for pace in ('header', 'log')}
+    assert 0.75 < alone['header'] < 2.0, alone
+    assert alone['log'] < 0.5, alone  # 0.1 s of receive time; far from header's 0.8 s
 
 
 def test_clock_is_published_at_the_stamps_and_the_recorded_clock_is_not(context, tmp_path):
