@@ -65,10 +65,11 @@ def context() -> Iterator[Any]:
 
 
 #: The bare round trip's latency p50 (us) above which this host cannot run the 2 kHz loop:
-#: the issue's prototype measured 63-77 us on the host the realtime targets were set on (the
-#: full loop held on-time 0.9996-0.9999 there); session 8's host gave 292 us, and the loop's
-#: two processes took 95-98% of their CPU and held 0.57-0.94 (docs/RELIABILITY.md).
-SLOW_ROUND_TRIP_US = 200.0
+#: twice the 63-77 us of the issue's prototype, measured on the host the realtime targets were
+#: set on (the full loop held on-time 0.9996-0.9999 there). Session 8's host gave 198-292 us
+#: (bare, on time), and the full loop's two processes took 95-98% of their CPU and faulted or
+#: held 0.57-0.94 (docs/RELIABILITY.md).
+SLOW_ROUND_TRIP_US = 150.0
 _ROUND_TRIPS: list[dict[str, Any]] = []
 
 
@@ -79,9 +80,14 @@ def realtime_host_or_skip() -> dict[str, Any]:
     hold (tracking, ownership judged by tracking); those of a loop that fails (faults, hold or
     fault under a hog) run everywhere. The skip names the figures, so it shows in ``-ra``.
 
+    ``DZ_SERVO_FORCE_REALTIME=1`` runs them anyway (to see how a slow host fails them).
+
     Returns:
-        The round trip's figures (the better run) when the host can run the loop.
+        The round trip's figures (the better run) when the host can run the loop (empty when
+        forced).
     """
+    if os.environ.get('DZ_SERVO_FORCE_REALTIME') == '1':
+        return {}
     if not _ROUND_TRIPS:
         from dz_control.ros.round_trip import platform_round_trip
         trips = [platform_round_trip(1.0) for _ in range(2)]
