@@ -21,6 +21,7 @@ REQUIRED = {
     'dask': ('run_seconds_per_s', 'in_process_run_seconds_per_s', 'workers'),
     'recording': ('sustained_msgs_per_s', 'lost', 'offline_msgs_per_s'),
     'memory': ('rss_growth_mb',),
+    'live': ('ratio', 'met', 'realtime'),
 }
 
 
@@ -44,6 +45,9 @@ def test_dz_bench_writes_every_figure(tmp_path):
         assert run['outcome'] in ('held', 'not_held', 'fault'), run
         if run['outcome'] != 'fault':
             assert run['bag_consistent'], run
+    live_rt = figures['live']['realtime']
+    assert {'on_time_without', 'on_time_with_live', 'on_time_delta', 'faults'} <= set(live_rt)
+    assert live_rt['met'] in (True, False, None)
     assert set(figures['offline']['batch_by_n']) == {'1', '100', '1000'}
     for key in ('single_run_realtime_factor', 'per_sample_us', 'batch_run_seconds_per_s'):
         entry = figures['offline'][key]

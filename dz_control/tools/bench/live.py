@@ -30,11 +30,17 @@ from typing import Any
 from dz_control.errors import RunError
 from dz_control.ros.compose import run_scenario
 from dz_control.ros.live.beside import SharedTaps, start_beside
+from dz_plant.errors import DriveFault
 
-__all__ = ['LIVE_TARGET_RATIO', 'bench_live']
+__all__ = ['LIVE_ON_TIME_DROP', 'LIVE_TARGET_RATIO', 'bench_live', 'bench_live_realtime']
 
 #: Lockstep steps/s with the live view over steps/s without it must be at least this.
 LIVE_TARGET_RATIO = 0.95
+
+#: "Realtime on-time ratio unchanged": the view may cost the ratio at most this (median of the
+#: pairs' differences). Six times the ratio's run-to-run spread on a host that holds the loop
+#: (0.9996-0.9999, session 7).
+LIVE_ON_TIME_DROP = 0.002
 
 
 def _with_client(url: str, run: Callable[[], float]) -> tuple[float, dict[str, int], float]:
@@ -102,29 +108,81 @@ def bench_live(make_sections: Callable[[], dict[str, dict[str, Any]]],
             'client_messages': _spread(counts), 'client_msgs_per_s': _spread(rates)}
 
 
-def _plain_run(make_sections: Callable[[], dict[str, dict[str, Any]]]) -> float:
-    """Steps/s of one lockstep run without the view."""
+def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
+                        repeats: int = 2) -> dict[str, Any]:
+    """The realtime on-time ratio with the live view and a client beside the run against
+    without (issue 16: "realtime on-time ratio unchanged"), in pairs whose order alternates.
+
+    In realtime the view subscribes through DDS, as ``dz-run --live`` and ``dz-live`` do (the
+    plant and the controller are processes of their own). A run that faulted (on a host too
+    slow for the loop, it may fault before sample 0) gives no ratio and is counted.
+
+    Returns:
+        ``on_time_without``, ``on_time_with_live`` and ``on_time_delta`` (with minus without,
+        per pair in which both gave a ratio), each median and spread, and ``faults``.
+    """
+    without: list[float] = []
+    with_live: list[float] = []
+    deltas: list[float] = []
+    faults = 0
+    for i in range(repeats):
+        if i % 2 == 0:
+            base = _faulted_none(lambda: _plain_run(make_sections, _on_time))
+        live = _faulted_none(lambda: _live_run(make_sections, _on_time)[0])
+        if i % 2 == 1:
+            base = _faulted_none(lambda: _plain_run(make_sections, _on_time))
+        faults += (base is None) + (live is None)
+        without += [] if base is None else [base]
+        with_live += [] if live is None else [live]
+        if base is not None and live is not None:
+            deltas.append(live - base)
+    return {'on_time_without': _spread(without), 'on_time_with_live': _spread(with_live),
+            'on_time_delta': _spread(deltas), 'faults': faults}
+
+
+def _steps_per_s(summary: dict[str, Any]) -> float:
+    return float(summary['steps_per_s'])
+
+
+def _on_time(summary: dict[str, Any]) -> float:
+    return float(summary['realtime']['on_time_ratio'])
+
+
+def _faulted_none(run: Callable[[], float]) -> float | None:
+    """``run()``, or ``None`` when the run faulted (its figure does not exist)."""
+    try:
+        return run()
+    except DriveFault:
+        return None
+
+
+def _plain_run(make_sections: Callable[[], dict[str, dict[str, Any]]],
+               figure: Callable[[dict[str, Any]], float] = _steps_per_s) -> float:
+    """The figure (default steps/s) of one run without the view."""
     gc.collect()
-    return run_scenario('pmsm', make_sections()).summary['steps_per_s']
+    return figure(run_scenario('pmsm', make_sections()).summary)
 
 
 def _live_run(make_sections: Callable[[], dict[str, dict[str, Any]]],
+              figure: Callable[[dict[str, Any]], float] = _steps_per_s,
               ) -> tuple[float, dict[str, Any], float]:
-    """Steps/s of one lockstep run with the view beside it and a client connected, what the
-    client got, and its wall time."""
+    """The figure (default steps/s) of one run with the view beside it and a client
+    connected, what the client got, and its wall time."""
     gc.collect()
     taps = SharedTaps()
     halt, url = start_beside(0, 'pmsm', announce=False, taps=taps)
     try:
-        return _with_client(url, lambda: run_scenario(
-            'pmsm', make_sections(), taps=taps).summary['steps_per_s'])
+        return _with_client(url, lambda: figure(run_scenario(
+            'pmsm', make_sections(), taps=taps).summary))
     finally:
         halt()
         gc.collect()
 
 
-def _spread(values: list[float]) -> dict[str, float]:
+def _spread(values: list[float]) -> dict[str, Any]:
     """Median, min and max, as every dz-bench figure (``cli.spread``, which imports this
-    module, so it is not imported back)."""
+    module, so it is not imported back); ``None`` each, ``n`` 0, when there is none."""
+    if not values:
+        return {'median': None, 'min': None, 'max': None, 'n': 0}
     return {'median': statistics.median(values), 'min': min(values), 'max': max(values),
             'n': len(values)}

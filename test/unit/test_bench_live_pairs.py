@@ -1,0 +1,59 @@
+"""dz-bench live's realtime pairs: the on-time ratio with the view against without, per pair,
+with a faulted run counted and left out (the runs themselves are replaced: the pairing is the
+subject; `make bench-test` runs the real ones)."""
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import pytest
+
+from dz_control.tools.bench import live
+from dz_plant.errors import DriveFault
+
+
+@pytest.fixture
+def fake_runs(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """Runs that give on-time 0.9990 without the view and 0.9985 with it, the second run with
+    the view faulting; returns the order the runs came in."""
+    order: list[str] = []
+    with_view = {'n': 0}
+
+    def run_scenario(name: str, sections: dict[str, Any], taps: Any = None) -> Any:
+        kind = 'live' if taps is not None else 'plain'
+        order.append(kind)
+        if kind == 'live':
+            with_view['n'] += 1
+            if with_view['n'] == 2:
+                raise DriveFault('following error |e| = 0.2 > 0.05')
+        ratio = 0.9985 if kind == 'live' else 0.9990
+        return type('R', (), {'summary': {'realtime': {'on_time_ratio': ratio},
+                                          'steps_per_s': 1.0}})()
+
+    monkeypatch.setattr(live, 'run_scenario', run_scenario)
+    monkeypatch.setattr(live, 'SharedTaps', lambda: object())
+    monkeypatch.setattr(live, 'start_beside', lambda *a, **k: ((lambda: None), 'ws://x'))
+    monkeypatch.setattr(live, '_with_client', lambda url, run: (run(), {}, 1.0))
+    return order
+
+
+def test_realtime_pairs_alternate_their_order_and_leave_a_faulted_run_out(fake_runs):
+    out = live.bench_live_realtime(lambda: {}, repeats=3)
+    # Pair 1 plain first, pair 2 live first, pair 3 plain first.
+    assert fake_runs == ['plain', 'live', 'live', 'plain', 'plain', 'live']
+    assert out['faults'] == 1
+    assert out['on_time_without']['n'] == 3 and out['on_time_with_live']['n'] == 2
+    assert out['on_time_delta']['n'] == 2  # the pair with the faulted run gives no difference
+    assert out['on_time_delta']['median'] == pytest.approx(-0.0005)
+    assert out['on_time_delta']['median'] >= -live.LIVE_ON_TIME_DROP
+    json.dumps(out, allow_nan=False)
+
+
+def test_no_ratio_at_all_is_null_not_nan(fake_runs, monkeypatch):
+    def always_faults(*a: Any, **k: Any) -> Any:
+        raise DriveFault('x')
+    monkeypatch.setattr(live, 'run_scenario', always_faults)
+    out = live.bench_live_realtime(lambda: {}, repeats=2)
+    assert out['faults'] == 4 and out['on_time_delta'] == {'median': None, 'min': None,
+                                                           'max': None, 'n': 0}
+    json.dumps(out, allow_nan=False)
