@@ -271,3 +271,14 @@ def test_fast_dds_profile_is_named_unless_the_user_named_one_and_fast_dds_reads_
     bad = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=60, env={**os.environ, PROFILE_ENV: str(broken)})
     assert 'XMLPARSER' in bad.stdout + bad.stderr  # the check above can fail
+
+
+def test_an_unanswered_reset_names_a_saturated_cpu_only_when_it_was():
+    from dz_control.ros.processes import _saturation_note
+    before = {'plant': 10.0, 'controller': 20.0, 'run': 1.0}
+    full = _saturation_note(before, {'plant': 10.47, 'controller': 20.5, 'run': 1.2}, 1.0)
+    assert 'plant + controller used 97% of a CPU' in full and 'RELIABILITY' in full
+    assert _saturation_note(before, {'plant': 10.3, 'controller': 20.3}, 1.0) == ''
+    # A process that ended meanwhile (None) or no time passed: nothing is claimed.
+    assert _saturation_note(before, {'plant': None, 'controller': 21.0}, 1.0) == ''
+    assert _saturation_note(before, {'plant': 11.0, 'controller': 21.0}, 0.0) == ''
