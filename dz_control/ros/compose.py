@@ -334,7 +334,9 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             # /clock is hot too: it comes once per step, and polled only by the executor's
             # housekeeping (every 10 ms) the recorder fell behind at the compiled core's lockstep
             # rate (measured: 397 sequence gaps in 20,001 clock messages).
-            if taps is not None:
+            if taps is not None and processes and recorder is not None:
+                taps.attach_recorder(recorder)  # realtime: what the recorder receives
+            elif taps is not None:
                 taps.attach(plant, controller_node)  # the live view beside: no DDS reader
             spinner = DirectSpinner(executor, hot_subscriptions(
                 nodes, ('joint_states', 'drive/command', 'controller/analysis', 'clock')),

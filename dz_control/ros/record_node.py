@@ -38,7 +38,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -170,6 +170,10 @@ class Recorder(SchemaNode):
         self._subs: dict[str, Any] = {}
         self._pending: list[str] = []
         self._closed = False
+        #: Absolute topic -> callable given each message's CDR bytes as it is written: the live
+        #: view beside a realtime run (:meth:`~dz_control.ros.live.tap.LiveTaps.attach_recorder`)
+        #: reads what this recorder already receives, instead of subscribing to the loop again.
+        self.taps: dict[str, Callable[[bytes], None]] = {}
         self.error: str | None = None  # set when the bag could not be written (disk full...)
         self._report: dict[str, Any] | None = None
         for entry in p['topics']:
@@ -286,11 +290,16 @@ class Recorder(SchemaNode):
 
     # -- hot path --------------------------------------------------------------------------
     def _on_message(self, stats: TopicStats, data: bytes, info: Mapping[str, int]) -> None:
+        tap = self.taps.get(stats.topic)
+        if tap is not None:
+            tap(data)
         self._write(stats, data, info)
         # Drain what else is queued on this subscription in the same callback: an executor
         # round trip costs ~100 us in rclpy, ten times the write, so without this the recorder
         # falls behind at ~8k msg/s (measured; see bags/README.md).
         for data, info in take_all(stats._sub, self._drain):
+            if tap is not None:
+                tap(data)
             self._write(stats, data, info)
 
     def _write(self, stats: TopicStats, data: bytes, info: Mapping[str, int]) -> None:

@@ -94,3 +94,32 @@ def test_the_block_is_read_from_another_process_and_removed_with_the_taps():
                            f'shared_memory.SharedMemory(name={name!r})'],
                           capture_output=True, text=True, timeout=60)
     assert gone.returncode != 0 and 'FileNotFoundError' in gone.stderr
+
+
+def test_a_realtime_run_feeds_the_view_from_its_recorder_not_a_reader_of_its_own():
+    """Realtime: plant and controller are processes; the view reads what dz-run's recorder
+    receives (its taps, called with each message's bytes), mirrored into the block in mode
+    'tap', so the view adds no DDS reader to the loop's 2 kHz topics."""
+    class _Recorder:
+        taps: dict = {}
+
+    recorder = _Recorder()
+    recorder.taps = {}
+    taps = SharedTaps()
+    view = SharedView(taps.name)
+    try:
+        taps.attach_recorder(recorder)
+        assert view.mode == 'tap'
+        assert set(recorder.taps) == {'/joint_states', '/drive/command', '/controller/analysis'}
+        layout = JointStateLayout(['motor'], 1, 1, 1)
+        states = [layout.encode(k * 500_000, [0.001 * k], [0.5], [0.0]) for k in range(500)]
+        for data in states:   # as the recorder's hot path calls them
+            recorder.taps['/joint_states'](data)
+        first = view.slots['joint_states'].take()
+        assert first in states and view.slots['joint_states'].take() is None
+        taps.flush()
+        assert view.slots['joint_states'].take() == states[-1]   # the newest, as sent
+        assert taps.slots['joint_states'].take() == states[-1]   # bytes, not re-encoded
+    finally:
+        view.close()
+        taps.close()

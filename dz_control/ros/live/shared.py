@@ -84,20 +84,28 @@ class SharedTaps(LiveTaps):
                 if now >= self._next[0]:
                     self._mirror(0, encode((stamp_ns, position, velocity, effort)), now)
 
-            def tap(i: int) -> Any:
-                put = slots[i].put
-
-                def put_and_mirror(data: bytes) -> None:
-                    put(data)
-                    now = time.monotonic_ns()
-                    if now >= self._next[i]:
-                        self._mirror(i, data, now)
-                return put_and_mirror
-
             plant.state_tap = state_tap
-            controller.command_tap = tap(1)
-            controller.analysis_tap = tap(2)
+            controller.command_tap = self._mirroring(1, slots[1].put)
+            controller.analysis_tap = self._mirroring(2, slots[2].put)
         self._buf[0] = _MODES.index(self.mode)
+
+    def attach_recorder(self, recorder: Any) -> None:
+        """As :meth:`LiveTaps.attach_recorder`, and the taps also mirror into the block."""
+        super().attach_recorder(recorder)
+        self._buf[0] = _MODES.index(self.mode)
+
+    def _recorder_puts(self) -> dict[str, Any]:
+        puts = super()._recorder_puts()
+        return {topic: self._mirroring(_TOPICS.index(topic), puts[topic]) for topic in puts}
+
+    def _mirroring(self, i: int, put: Any) -> Any:
+        """``put``, then the bytes into slot ``i`` of the block at most every mirror period."""
+        def put_and_mirror(data: bytes) -> None:
+            put(data)
+            now = time.monotonic_ns()
+            if now >= self._next[i]:
+                self._mirror(i, data, now)
+        return put_and_mirror
 
     def _mirror(self, i: int, data: bytes, now_ns: int | None = None) -> None:
         n = len(data)

@@ -134,6 +134,25 @@ class LiveTaps:
         controller.analysis_tap = self.slots['controller/analysis'].put
         self.mode = 'tap'
 
+    def attach_recorder(self, recorder: Any) -> None:
+        """Feed the slots from the run's recorder (``Recorder``) in this process: in realtime
+        the plant and the controller are processes of their own, and the recorder already
+        receives every state, command and analysis sample. A view of its own subscribing
+        through DDS added a reader to each 2 kHz topic, a delivery more for the loop's
+        publishers on their shared CPU. Measured on session 8's host, whose loop filled that
+        CPU: the on-time ratio fell by 0.018 with a subscribing view (two pairs of 10 s runs)
+        and by 0.021-0.032 fed from the recorder (pairs of 3 s runs): there the view's cost is
+        any load beside a loop with no CPU to spare, not its readers. Kept for the delivery it
+        saves the loop's publishers on a host that has the CPU."""
+        self.slots['joint_states'].encode = None  # CDR bytes, as the recorder gets them
+        for topic, put in self._recorder_puts().items():
+            recorder.taps['/' + topic] = put
+        self.mode = 'tap'
+
+    def _recorder_puts(self) -> dict[str, Callable[[bytes], None]]:
+        """Relative topic -> what the recorder calls with each message's bytes."""
+        return {topic: slot.put for topic, slot in self.slots.items()}
+
     def flush(self) -> None:
         """The run ended (the in-process view reads the slots themselves: nothing to do; see
         :class:`~dz_control.ros.live.shared.SharedTaps`)."""

@@ -32,6 +32,20 @@ def _watch_parent(stop: threading.Event, parent: int) -> None:
             stop.set()   # the run's process is gone: nothing more to show
 
 
+def _leave_the_loop_cpu() -> None:
+    """Run off the last CPU, the realtime loop's by default (``cpu`` = -1, dz_plant/rt.py).
+    Started before the run places itself, the view inherited every CPU and ran on the loop's
+    in the gaps of its FIFO threads. Measured on session 8's host (a loop that fills its CPU,
+    pairs of 3 s runs): the on-time ratio fell by 0.032 with the view unpinned and by 0.021
+    pinned, inside the pairs' spread; kept as the safe placement."""
+    try:
+        cpus = os.sched_getaffinity(0)
+        if len(cpus) > 1:
+            os.sched_setaffinity(0, cpus - {max(cpus)})
+    except (AttributeError, OSError):
+        pass  # no affinity here: the view runs where the scheduler puts it
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Serve the block until stopped; exit 0, or 1 when the server could not start."""
     p = argparse.ArgumentParser(prog='python -m dz_control.ros.live.view_process')
@@ -48,6 +62,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.nice(NICE)
     except OSError:
         pass  # not permitted to lower it (never refused for a nice > 0 on Linux)
+    _leave_the_loop_cpu()
     install_stop_handlers()
     stop = threading.Event()
     threading.Thread(target=_watch_parent, args=(stop, os.getppid()), daemon=True).start()

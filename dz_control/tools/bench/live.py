@@ -113,22 +113,32 @@ def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
     """The realtime on-time ratio with the live view and a client beside the run against
     without (issue 16: "realtime on-time ratio unchanged"), in pairs whose order alternates.
 
-    In realtime the view subscribes through DDS, as ``dz-run --live`` and ``dz-live`` do (the
-    plant and the controller are processes of their own). A run that faulted (on a host too
+    In realtime the view is fed by dz-run's recorder, as ``dz-run --live`` feeds it
+    (:meth:`~dz_control.ros.live.tap.LiveTaps.attach_recorder`: no DDS reader of its own on
+    the loop's topics). A run that faulted (on a host too
     slow for the loop, it may fault before sample 0) gives no ratio and is counted.
 
     Returns:
         ``on_time_without``, ``on_time_with_live`` and ``on_time_delta`` (with minus without,
-        per pair in which both gave a ratio), each median and spread, and ``faults``.
+        per pair in which both gave a ratio), each median and spread, ``faults``, and
+        ``client_messages`` (what the client got from each run with the view).
     """
     without: list[float] = []
     with_live: list[float] = []
     deltas: list[float] = []
+    messages: list[float] = []
     faults = 0
     for i in range(repeats):
         if i % 2 == 0:
             base = _faulted_none(lambda: _plain_run(make_sections, _on_time))
-        live = _faulted_none(lambda: _live_run(make_sections, _on_time)[0])
+        got: dict[str, Any] = {}
+
+        def live_once() -> float:
+            value, counts, _ = _live_run(make_sections, _on_time)
+            got.update(counts)
+            return value
+        live = _faulted_none(live_once)
+        messages.append(float(got.get('messages', 0)))
         if i % 2 == 1:
             base = _faulted_none(lambda: _plain_run(make_sections, _on_time))
         faults += (base is None) + (live is None)
@@ -137,7 +147,8 @@ def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
         if base is not None and live is not None:
             deltas.append(live - base)
     return {'on_time_without': _spread(without), 'on_time_with_live': _spread(with_live),
-            'on_time_delta': _spread(deltas), 'faults': faults}
+            'on_time_delta': _spread(deltas), 'faults': faults,
+            'client_messages': _spread(messages)}
 
 
 def _steps_per_s(summary: dict[str, Any]) -> float:
@@ -149,10 +160,11 @@ def _on_time(summary: dict[str, Any]) -> float:
 
 
 def _faulted_none(run: Callable[[], float]) -> float | None:
-    """``run()``, or ``None`` when the run faulted (its figure does not exist)."""
+    """``run()``, or ``None`` when the run faulted or could not start (its figure does not
+    exist: on a host too slow for the loop, plant/reset may go unanswered)."""
     try:
         return run()
-    except DriveFault:
+    except (DriveFault, RunError):
         return None
 
 
