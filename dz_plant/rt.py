@@ -49,11 +49,28 @@ import gc
 import os
 import struct
 import sys
+import time
 from collections.abc import Iterable
 from typing import BinaryIO
 
 __all__ = ['BACKGROUND_THREADS', 'KeepAwake', 'apply_placement', 'freeze_heap', 'last_cpu',
-           'pin_threads', 'set_realtime_priority', 'thread_ids', 'thread_name']
+           'pin_threads', 'set_realtime_priority', 'thread_ids', 'thread_name', 'wait_until']
+
+
+def wait_until(deadline_ns: int, margin_ns: int) -> int:
+    """The 2 kHz loops' wait: sleep to ``margin_ns`` before ``deadline_ns`` (monotonic ns),
+    then yield the CPU (and the GIL) until it; sleep overshoot is the latency tail (p99 70-168
+    us measured), the spin absorbs it.
+
+    Returns:
+        ``time.monotonic_ns()`` when the deadline was reached (at or after it).
+    """
+    now = time.monotonic_ns()
+    if deadline_ns - now > margin_ns:
+        time.sleep((deadline_ns - now - margin_ns) / 1e9)
+    while (now := time.monotonic_ns()) < deadline_ns:
+        time.sleep(0)  # sched_yield: releases the GIL for the executor thread
+    return now
 
 
 def thread_ids() -> list[int]:

@@ -178,65 +178,53 @@ def _ping(seconds: float) -> dict[str, Any]:
 
 def _ping_loop(context: Any, pub: Any, sub: Any, template: bytes,
                seconds: float) -> dict[str, Any]:
+    """The pinging loop, in this (child) process's main thread: placed as the plant's tick."""
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
     from dz_plant.ros.take import take
-    from dz_plant.rt import apply_placement, freeze_heap
-    out: dict[str, Any] = {}
-
-    def loop() -> None:
-        notes = apply_placement([threading.get_native_id()], 80, 84, -1)
-        freeze_heap()
-        waitset = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
-        n = int(seconds * 1e9 // _PERIOD_NS)
-        sent = np.zeros(n, np.int64)
-        back = np.full(n, -1, np.int64)
-        on_time = np.zeros(n, bool)
-        late = np.zeros(n, np.int64)
-        cpu0 = time.process_time()
-        start = time.monotonic_ns() + _PERIOD_NS
-        for k in range(n):
-            deadline = start + k * _PERIOD_NS
-            # As the plant's tick: wait for the answer to the last ping, sleep to the margin,
-            # spin to the deadline.
-            while k and back[k - 1] < 0:
-                taken = take(sub)
-                if taken is not None:
-                    i = _seq(taken[0])
-                    if 0 <= i < n:
-                        back[i] = time.monotonic_ns()
-                    continue
-                remaining = deadline - _MARGIN_NS - time.monotonic_ns()
-                if remaining <= 0:
-                    break
-                _wait(context, sub, waitset, remaining)
-            now = time.monotonic_ns()
-            if deadline - now > _MARGIN_NS:
-                time.sleep((deadline - now - _MARGIN_NS) / 1e9)
-            while (now := time.monotonic_ns()) < deadline:
-                time.sleep(0)
-            late[k] = now - deadline
-            if k:
-                on_time[k - 1] = back[k - 1] >= 0
-            sent[k] = time.monotonic_ns()
-            pub.publish(_ping_bytes(template, k))
-            if k == 1000:  # discovery threads made after the first placement
-                notes = apply_placement([threading.get_native_id()], 80, 84, -1)
-        cpu = time.process_time() - cpu0
-        wall = (time.monotonic_ns() - start) * 1e-9
-        ok = back >= 0
-        lat = (back[ok] - sent[ok]) / 1e3
-        out.update(on_time_ratio=float(on_time[:-1].mean()),
-                   latency_p50_us=float(np.percentile(lat, 50)) if lat.size else None,
-                   latency_p99_us=float(np.percentile(lat, 99)) if lat.size else None,
-                   jitter_p99_us=float(np.percentile(late / 1e3, 99)),
-                   cpu_percent=round(100.0 * cpu / wall, 1),
-                   placement='; '.join(notes) or 'ok')
-
-    t = threading.Thread(target=loop, name='dz-bench-ping')
-    t.start()
-    t.join()
-    return out
+    from dz_plant.rt import apply_placement, freeze_heap, wait_until
+    notes = apply_placement([threading.get_native_id()], 80, 84, -1)
+    freeze_heap()
+    waitset = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
+    n = int(seconds * 1e9 // _PERIOD_NS)
+    sent = np.zeros(n, np.int64)
+    back = np.full(n, -1, np.int64)
+    on_time = np.zeros(n, bool)
+    late = np.zeros(n, np.int64)
+    cpu0 = time.process_time()
+    start = time.monotonic_ns() + _PERIOD_NS
+    for k in range(n):
+        deadline = start + k * _PERIOD_NS
+        # As the plant's tick: wait for the answer to the last ping, sleep to the margin,
+        # spin to the deadline.
+        while k and back[k - 1] < 0:
+            taken = take(sub)
+            if taken is not None:
+                i = _seq(taken[0])
+                if 0 <= i < n:
+                    back[i] = time.monotonic_ns()
+                continue
+            remaining = deadline - _MARGIN_NS - time.monotonic_ns()
+            if remaining <= 0:
+                break
+            _wait(context, sub, waitset, remaining)
+        late[k] = wait_until(deadline, _MARGIN_NS) - deadline
+        if k:
+            on_time[k - 1] = back[k - 1] >= 0
+        sent[k] = time.monotonic_ns()
+        pub.publish(_ping_bytes(template, k))
+        if k == 1000:  # discovery threads made after the first placement
+            notes = apply_placement([threading.get_native_id()], 80, 84, -1)
+    cpu = time.process_time() - cpu0
+    wall = (time.monotonic_ns() - start) * 1e-9
+    ok = back >= 0
+    lat = (back[ok] - sent[ok]) / 1e3
+    return {'on_time_ratio': float(on_time[:-1].mean()),
+            'latency_p50_us': float(np.percentile(lat, 50)) if lat.size else None,
+            'latency_p99_us': float(np.percentile(lat, 99)) if lat.size else None,
+            'jitter_p99_us': float(np.percentile(late / 1e3, 99)),
+            'cpu_percent': round(100.0 * cpu / wall, 1),
+            'placement': '; '.join(notes) or 'ok'}
 
 
 def main(argv: list[str]) -> int:

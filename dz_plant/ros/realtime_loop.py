@@ -20,7 +20,7 @@ from dz_plant.errors import CommandError
 from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.qos import stamp_to_ns
 from dz_plant.ros.take import take_all
-from dz_plant.rt import KeepAwake, apply_placement
+from dz_plant.rt import KeepAwake, apply_placement, wait_until
 
 __all__ = ['RealtimeLoop']
 
@@ -98,10 +98,7 @@ class RealtimeLoop:
             # the loop catches up: skipping every tick a period late cost on-time 0.9963-0.9976
             # against 0.9999 for no clear jitter gain (docs/RELIABILITY.md).
             skip = (now - deadline) // period if now - deadline > _MAX_BEHIND_NS else 0
-            if deadline - now > self._margin_ns:
-                time.sleep((deadline - now - self._margin_ns) / 1e9)
-            while (now := time.monotonic_ns()) < deadline:
-                time.sleep(0)  # sched_yield: releases the GIL for the executor thread
+            now = wait_until(deadline, self._margin_ns)
             self._take_commands()
             lateness = now - deadline
             with self._lock:

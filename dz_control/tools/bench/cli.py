@@ -61,7 +61,7 @@ from dz_control.tools.bench.offline import (
     bench_thread_scaling,
 )
 from dz_plant.errors import DzServoError
-from dz_plant.rt import set_realtime_priority
+from dz_plant.rt import set_realtime_priority, wait_until
 
 __all__ = ['bench_lockstep', 'bench_realtime', 'bench_recording', 'main', 'spread']
 
@@ -120,12 +120,11 @@ def platform_lateness(seconds: float = 4.0, priority: int = 0,
         late = []
         for k in range(1, int(seconds * 2000)):
             deadline = start + k * period
-            now = time.monotonic_ns()
-            if not busy and deadline - now > 150_000:
-                time.sleep((deadline - now - 150_000) / 1e9)
-            while (now := time.monotonic_ns()) < deadline:
-                if not busy:
-                    time.sleep(0)
+            if busy:
+                while (now := time.monotonic_ns()) < deadline:
+                    pass
+            else:
+                now = wait_until(deadline, 150_000)
             late.append(now - deadline)
         a = np.array(late) / 1e3
         result.update(p50_us=float(np.percentile(a, 50)), p99_us=float(np.percentile(a, 99)),
