@@ -16,7 +16,7 @@ from collections.abc import Mapping
 from typing import Any
 
 __all__ = ['MIN_ON_TIME_RATIO', 'REALTIME_KEYS', 'SATURATED_CPU_PERCENT', 'format_realtime',
-           'realtime_summary']
+           'loop_cpu_percent', 'realtime_summary']
 
 #: Default ``run.min_on_time_ratio``: the diagnostics' WARN threshold.
 MIN_ON_TIME_RATIO = 0.95
@@ -119,15 +119,21 @@ def realtime_summary(plant: Mapping[str, str], controller: Mapping[str, str],
     return out
 
 
+def loop_cpu_percent(cpu: Mapping[str, float | None]) -> float | None:
+    """Plant + controller CPU (% of one CPU) from each process's share; ``None`` when either
+    is missing."""
+    plant, controller = cpu.get('plant'), cpu.get('controller')
+    return None if plant is None or controller is None else float(plant) + float(controller)
+
+
 def _saturated(cpu: Mapping[str, float | None],
                placement: Mapping[str, str | None]) -> bool | None:
     """Whether plant and controller, pinned to one CPU, took :data:`SATURATED_CPU_PERCENT` of
     it or more; ``None`` when they were not placed together or a CPU time is missing."""
-    plant, controller = cpu.get('plant'), cpu.get('controller')
-    if plant is None or controller is None or placement.get('plant') != 'ok' \
-            or placement.get('controller') != 'ok':
+    used = loop_cpu_percent(cpu)
+    if used is None or placement.get('plant') != 'ok' or placement.get('controller') != 'ok':
         return None
-    return plant + controller >= SATURATED_CPU_PERCENT
+    return used >= SATURATED_CPU_PERCENT
 
 
 def format_realtime(rt: Mapping[str, Any]) -> list[str]:
@@ -151,13 +157,9 @@ def format_realtime(rt: Mapping[str, Any]) -> list[str]:
              f'(not applied), {f("foreign_states", "d")} state(s) from another plant (not '
              'answered): another node on this ROS domain']
             if rt.get('foreign_commands') or rt.get('foreign_states') else []) + (
-            [f'  CAUSE: plant + controller used {_cpu_sum(rt):.0f}% of the one CPU they share: '
-             f'this host does not give the loop enough CPU at {f("rate_hz", ".0f")} Hz '
+            [f'  CAUSE: plant + controller used {loop_cpu_percent(rt["cpu_percent"]):.0f}% of '
+             f'the one CPU they share: this host does not give the loop enough CPU at '
+             f'{f("rate_hz", ".0f")} Hz '
              "(dz-bench's platform_baseline_round_trip shows what it gives a bare round trip; "
              'see docs/RELIABILITY.md)']
             if rt.get('cpu_saturated') and not rt.get('held') else [])
-
-
-def _cpu_sum(rt: Mapping[str, Any]) -> float:
-    cpu = rt.get('cpu_percent', {})
-    return float(cpu.get('plant') or 0.0) + float(cpu.get('controller') or 0.0)

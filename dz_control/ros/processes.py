@@ -22,7 +22,7 @@ from std_srvs.srv import Trigger
 
 from dz_control.errors import RunError
 from dz_control.procfs import cpu_seconds, rss_mb
-from dz_control.realtime import SATURATED_CPU_PERCENT
+from dz_control.realtime import SATURATED_CPU_PERCENT, loop_cpu_percent
 from dz_control.ros.record_node import Recorder
 from dz_control.ros.spinner import DirectSpinner
 from dz_plant.errors import EXIT_FAULT, DriveFault
@@ -198,11 +198,12 @@ def _saturation_note(before: dict[str, float | None], after: dict[str, float | N
     """Why a reset may go unanswered: the loop filled its CPU, and the plant's executor (normal
     scheduling, on that CPU, below the FIFO threads) got no time to serve it (seen on session
     8's host, where plant + controller took 95-98% of their CPU). Empty when it did not."""
-    spent = [(after.get(n), before.get(n)) for n in ('plant', 'controller')]
-    if wall_s <= 0 or any(a is None or b is None for a, b in spent):
+    if wall_s <= 0:
         return ''
-    share = sum(100.0 * (a - b) / wall_s for a, b in spent)  # type: ignore[operator]
-    if share < SATURATED_CPU_PERCENT:
+    share = loop_cpu_percent({n: None if after.get(n) is None or before.get(n) is None
+                              else 100.0 * (after[n] - before[n]) / wall_s  # type: ignore
+                              for n in ('plant', 'controller')})
+    if share is None or share < SATURATED_CPU_PERCENT:
         return ''
     return (f' (plant + controller used {share:.0f}% of a CPU meanwhile: the loop fills the '
             "CPU they share, so the plant's executor could not serve the reset; this host does "

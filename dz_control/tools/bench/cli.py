@@ -42,6 +42,7 @@ from dz_control.distributed import bench_dask
 from dz_control.errors import report_error
 from dz_control.fileio import check_writable, write_json_atomic
 from dz_control.progress import Progress
+from dz_control.realtime import loop_cpu_percent
 from dz_control.ros.compose import run_scenario
 from dz_control.ros.round_trip import ROUND_TRIP_FIGURES, platform_round_trip
 from dz_control.ros.probes import (
@@ -162,8 +163,7 @@ def bench_realtime(duration_s: float = 30.0, repeats: int = 3,
                                          if r['cpu_percent'].get(n) is not None])
                               for n in ('plant', 'controller', 'run')}
         out['cpu_percent']['plant_plus_controller'] = spread(
-            [r['cpu_percent']['plant'] + r['cpu_percent']['controller'] for r in done
-             if None not in (r['cpu_percent'].get('plant'), r['cpu_percent'].get('controller'))])
+            [u for r in done if (u := loop_cpu_percent(r['cpu_percent'])) is not None])
         out['rss_growth_mb'] = {n: spread([r['rss_growth_mb'][n] for r in done
                                            if r['rss_growth_mb'].get(n) is not None] or [0.0])
                                 for n in ('plant', 'controller')}
