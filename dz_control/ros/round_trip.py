@@ -70,18 +70,11 @@ def _node(name: str) -> tuple[Any, Any, Any, Any, Any]:
     return rclpy, context, node, JointState, REALTIME_QOS
 
 
-def _wait(context: Any, sub: Any, waitset: Any, timeout_ns: int) -> None:
-    with context.handle, sub.handle:
-        waitset.clear_entities()
-        waitset.add_subscription(sub.handle)
-        waitset.wait(max(timeout_ns, 0))
-
-
 def _echo(seconds: float) -> int:
     """The child: answer each ping with the same bytes, for ``seconds`` after the first."""
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-    from dz_plant.ros.take import take
+    from dz_plant.ros.take import take, wait_for_data
     from dz_plant.rt import apply_placement, freeze_heap
     rclpy, context, node, msg_type, qos = _node('dz_bench_echo')
     pub = node.create_publisher(msg_type, 'dz_bench/pong', qos)
@@ -93,7 +86,7 @@ def _echo(seconds: float) -> int:
     while first is None or time.monotonic() - first < seconds + 2.0:
         taken = take(sub)
         if taken is None:
-            _wait(context, sub, waitset, 5_000_000)
+            wait_for_data(context, waitset, (sub,), 5_000_000)
             continue
         pub.publish(taken[0])
         if first is None:
@@ -181,7 +174,7 @@ def _ping_loop(context: Any, pub: Any, sub: Any, template: bytes,
     """The pinging loop, in this (child) process's main thread: placed as the plant's tick."""
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-    from dz_plant.ros.take import take
+    from dz_plant.ros.take import take, wait_for_data
     from dz_plant.rt import apply_placement, freeze_heap, wait_until
     notes = apply_placement([threading.get_native_id()], 80, 84, -1)
     freeze_heap()
@@ -207,7 +200,7 @@ def _ping_loop(context: Any, pub: Any, sub: Any, template: bytes,
             remaining = deadline - _MARGIN_NS - time.monotonic_ns()
             if remaining <= 0:
                 break
-            _wait(context, sub, waitset, remaining)
+            wait_for_data(context, waitset, (sub,), remaining)
         late[k] = wait_until(deadline, _MARGIN_NS) - deadline
         if k:
             on_time[k - 1] = back[k - 1] >= 0

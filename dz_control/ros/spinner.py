@@ -35,7 +35,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 from rclpy.time_source import TimeSource
 
-from dz_plant.ros.take import take
+from dz_plant.ros.take import take, wait_for_data
 
 __all__ = ['REALTIME_NAP_S', 'DirectSpinner', 'hot_subscriptions', 'time_source_subscriptions']
 
@@ -91,19 +91,13 @@ class DirectSpinner:
         self.idle_after_ns = int(idle_after_s * 1e9)
         self.nap_s = float(nap_s)
         self.taken = 0
-        context = executor.context
-        self._context_handle = context.handle
-        self._wait_set = _rclpy.WaitSet(len(subscriptions), 0, 0, 0, 0, 0, context.handle)
+        self._context = executor.context
+        self._wait_set = _rclpy.WaitSet(len(subscriptions), 0, 0, 0, 0, 0,
+                                        self._context.handle)
 
     def _block(self, timeout_ns: int) -> None:
         """Wait until a hot subscription has data or ``timeout_ns`` passes."""
-        ws = self._wait_set
-        with self._context_handle:
-            ws.clear_entities()
-            for sub in self.subscriptions:
-                with sub.handle:
-                    ws.add_subscription(sub.handle)
-            ws.wait(max(timeout_ns, 0))
+        wait_for_data(self._context, self._wait_set, self.subscriptions, timeout_ns)
 
     def update_clocks(self) -> int:
         """Take the newest ``/clock`` of every node on sim time and set its clock; returns how

@@ -19,7 +19,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from dz_plant.errors import CommandError
 from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.qos import stamp_to_ns
-from dz_plant.ros.take import take_all
+from dz_plant.ros.take import take_all, wait_for_data
 from dz_plant.rt import KeepAwake, apply_placement, wait_until
 
 __all__ = ['RealtimeLoop']
@@ -164,10 +164,7 @@ class RealtimeLoop:
             if remaining <= 0:
                 return
             try:
-                with self.context.handle, sub.handle:
-                    waitset.clear_entities()
-                    waitset.add_subscription(sub.handle)
-                    waitset.wait(remaining)
+                wait_for_data(self.context, waitset, (sub,), remaining)
             except Exception:  # noqa: BLE001 - destroyed at shutdown
                 return
 

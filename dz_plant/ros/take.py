@@ -21,6 +21,7 @@ from __future__ import annotations
 import ctypes
 import struct
 from collections.abc import Callable, Iterator
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 from rclpy.waitable import NumberOfEntities, Waitable
 
-__all__ = ['GID_SIZE', 'create_gid_subscription', 'take', 'take_all']
+__all__ = ['GID_SIZE', 'create_gid_subscription', 'take', 'take_all', 'wait_for_data']
 
 #: Bytes of a publisher GID (RMW_GID_STORAGE_SIZE).
 GID_SIZE = 16
@@ -138,6 +139,20 @@ class _GidTaker:
             self._rcutils.rcutils_uint8_array_fini(self._array_ref)
         except Exception:  # noqa: BLE001 - interpreter shutdown
             pass
+
+
+def wait_for_data(context: Any, waitset: Any, subs: Any, timeout_ns: int) -> None:
+    """Block until one of ``subs`` has a message or ``timeout_ns`` passes (a bare rcl wait
+    set, rebuilt each call; the executors' per-callback rebuild costs more than the loops'
+    work). ``waitset`` is an ``_rclpy.WaitSet`` with room for ``len(subs)`` subscriptions.
+    The handles are held through the wait, so none is destroyed under it."""
+    with ExitStack() as held:
+        held.enter_context(context.handle)
+        waitset.clear_entities()
+        for sub in subs:
+            held.enter_context(sub.handle)
+            waitset.add_subscription(sub.handle)
+        waitset.wait(max(timeout_ns, 0))
 
 
 def take(sub: Any) -> tuple[Any, dict[str, Any]] | None:
