@@ -23,7 +23,7 @@
     realtime_priority: 80        # tick thread (lowest of the loop)
     dds_priority: 84             # every other thread of the plant process
     cpu: -1                      # the last CPU, shared with the controller (-2 = no pinning)
-    spin_margin_us: 50.0         # sleep to 50 us before each deadline, then spin (us of CPU)
+    spin_margin_us: 20.0         # sleep to 20 us before each deadline, then spin (us of CPU)
     keep_awake: true             # hold /dev/cpu_dma_latency at 0: the CPU polls, never idles
     commander: ''                # the drive/command node that may own the drive ('' = first
                                  # come; dz-run names its controller, a manual setup sets

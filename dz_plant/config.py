@@ -122,11 +122,13 @@ def _top_level_specs() -> dict[str, ParamSpec]:
             -1, 'realtime executable: the CPU every thread is pinned to, the same as the '
             "controller's (-1 = the last CPU, -2 = no pinning) [unitless]", -2, 4095),
         'spin_margin_us': ParamSpec(
-            50.0, 'realtime: sleep until this long before each deadline, then spin to it. '
+            20.0, 'realtime: sleep until this long before each deadline, then spin to it. '
             'Under SCHED_FIFO (no timer slack) with the CPU kept awake a bare sleep overshot by '
             'p50/p99 26/64 us, measured; every us of margin costs that much CPU per tick, and '
-            'plant + controller must stay well below the 95% at which the kernel throttles FIFO '
-            '[us]',
+            'plant + controller must stay well below the 95% at which the kernel throttles FIFO. '
+            '20, not 50: a 2 kHz FIFO loop alone (session 9 host) spent 13 us of CPU a tick '
+            'with 20 (lateness p50/p99 1/3-13 us) and 43-49 with 50, and the plant tick thread '
+            'fell from 41 to 35-38% of the shared CPU [us]',
             0.0, 10000.0),
         'keep_awake': ParamSpec(
             True, 'realtime executable: hold /dev/cpu_dma_latency at 0 us while running, so '

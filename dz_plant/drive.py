@@ -73,18 +73,26 @@ class CommandGate:
             CommandError: when the names are not ``[actuated_name]``, there is not exactly one
             effort, or it is not finite (counted in :attr:`rejected`).
         """
-        try:
-            if list(names) != [self.actuated_name]:
-                raise CommandError(
-                    f'command names {list(names)} must be [{self.actuated_name!r}]')
-            if len(efforts) != 1:
-                raise CommandError(f'command must carry 1 voltage in effort, got {len(efforts)}')
-            v = float(efforts[0])
-            if not math.isfinite(v):
-                raise CommandError(f'command voltage must be finite, got {v}')
-        except CommandError:
+        if list(names) != [self.actuated_name]:
             self.rejected += 1
-            raise
+            raise CommandError(f'command names {list(names)} must be [{self.actuated_name!r}]')
+        return self.voltage(efforts)
+
+    def voltage(self, efforts: Sequence[float]) -> float:
+        """The voltage (V) of a command whose names are known to be ``[actuated_name]`` (read
+        through the stream's layout, which matched them): :meth:`validate` without the names.
+
+        Raises:
+            CommandError: when there is not exactly one effort or it is not finite (counted in
+            :attr:`rejected`).
+        """
+        if len(efforts) != 1:
+            self.rejected += 1
+            raise CommandError(f'command must carry 1 voltage in effort, got {len(efforts)}')
+        v = float(efforts[0])
+        if not math.isfinite(v):
+            self.rejected += 1
+            raise CommandError(f'command voltage must be finite, got {v}')
         return v
 
     def step_of(self, stamp_ns: int) -> int | None:

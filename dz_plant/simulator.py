@@ -49,6 +49,9 @@ class Measurement:
     saturated: bool
 
 
+#: Torque-sensor noise draws taken from the generator at a time (one realtime second at 2 kHz).
+_NOISE_BLOCK = 2000
+
 class PlantSimulator:
     """A plant model driven through a dead-zone by a DAC, observed through emulated sensors.
 
@@ -118,6 +121,8 @@ class PlantSimulator:
         _k.plant_reset(self.c, self.s, self.buf)
         self.s[_k.S_LOCKED] = locked
         self._rng = np.random.default_rng(self.sensors.seed)
+        self._noise: list[float] = []  # draws taken from _rng not yet used (torque_noise)
+        self._noise_at = 0
 
     @property
     def deadzone(self) -> DeadZone:
@@ -169,19 +174,31 @@ class PlantSimulator:
     def torque_noise(self, samples: int | None = None) -> Any:
         """The next torque-sensor noise draw (N m or N), 0 without noise; with ``samples`` the
         next ``samples`` draws as an array (one ``normal`` call of ``n`` draws gives the same
-        stream as ``n`` calls, so the compiled loop's noise is the sample-by-sample one)."""
+        stream as ``n`` calls, so the compiled loop's noise is the sample-by-sample one).
+
+        One draw at a time is served from a block of :data:`_NOISE_BLOCK` draws: a scalar
+        ``normal`` call cost 2.7 us warm and about twice that on the realtime tick (measured
+        2026-12-17), for the same stream."""
         noise = self.sensors.torque_noise_std
+        if noise <= 0.0:
+            return 0.0 if samples is None else np.zeros(samples)
         if samples is None:
-            return float(self._rng.normal(0.0, noise)) if noise > 0.0 else 0.0
-        return self._rng.normal(0.0, noise, samples) if noise > 0.0 else np.zeros(samples)
+            if self._noise_at == len(self._noise):
+                self._noise = self._rng.normal(0.0, noise, _NOISE_BLOCK).tolist()
+                self._noise_at = 0
+            self._noise_at += 1
+            return self._noise[self._noise_at - 1]
+        held = np.array(self._noise[self._noise_at:self._noise_at + samples])
+        self._noise_at += held.size
+        return np.concatenate([held, self._rng.normal(0.0, noise, samples - held.size)])
 
     def readings(self) -> tuple[int, list[float], list[float], list[float]]:
         """``(k, positions, velocities, efforts)`` of the current sample as lists: what the
         node publishes (the torque sensor, noise included, on the actuated joint)."""
-        s, o, nj = self.s, _k.S_HEADER + self._nx, self._nj
+        s, o, nj = self.s.tolist(), _k.S_HEADER + self._nx, self._nj
         effort = [0.0] * nj
-        effort[self.model.actuated_joint] = float(s[_k.S_EFFORT]) + self.torque_noise()
-        return int(s[_k.S_STEP]), s[o:o + nj].tolist(), s[o + nj:o + 2 * nj].tolist(), effort
+        effort[self.model.actuated_joint] = s[_k.S_EFFORT] + self.torque_noise()
+        return int(s[_k.S_STEP]), s[o:o + nj], s[o + nj:o + 2 * nj], effort
 
     def measure(self) -> Measurement:
         """The sensors' reading at the current sample."""

@@ -192,8 +192,7 @@ class ControllerNode(SchemaNode):
         layout = self._state_layout
         n = self._joints
         if layout is not None and layout.matches(data):
-            ns = layout.stamp_ns(data)
-            position, velocity, _ = layout.values(data)
+            ns, position, velocity, _ = layout.read(data)
         else:
             try:
                 msg = JointStateLayout.decode(data)

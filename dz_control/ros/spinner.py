@@ -137,7 +137,10 @@ class DirectSpinner:
                 last_activity = now
             elif self.nap_s > 0:
                 time.sleep(self.nap_s)
-            elif now - last_activity >= self.idle_after_ns:
+            # With idle_after_s = 0 this blocks after a message too (the wait returns at once
+            # when more is queued): the empty take that followed each message cost the
+            # realtime controller about 20 us of its 230 a state (measured 2026-12-17).
+            if not self.nap_s and now - last_activity >= self.idle_after_ns:
                 self._block(min(next_house - now, 1_000_000))
             if now >= next_house:
                 self.update_clocks()

@@ -82,6 +82,24 @@ class JointStateLayout:
                 merged.append([a, b])
         self._checked = [(a, b, self.template[a:b]) for a, b in merged]
         self._size = len(buf)
+        # The whole message in one struct call each way: the stamp and the arrays as fields,
+        # the bytes between them as constant strings (writing) or pad bytes (reading). Three
+        # pack_into calls on a copied bytearray took 10.5-12.7 us a message on the realtime
+        # loop's hot paths; in a warm timeit loop (least of 5, 2026-12-17) writing took 3.7-5.0
+        # us that way and 1.6-1.9 us in one pack call, reading 1.6-1.8 against 1.0-1.3 us.
+        fields = [(4, 'iI', 8)] + [(off, f'{f.size // 8}d', f.size) for off, f in self._arrays]
+        write, read, consts, at = '<', '<', [], 0
+        for off, code, size in fields:
+            write += f'{off - at}s{code}'
+            read += f'{off - at}x{code}'
+            consts.append(self.template[at:off])
+            at = off + size
+        write += f'{len(buf) - at}s'
+        consts.append(self.template[at:])
+        self._write = struct.Struct(write).pack
+        self._read = struct.Struct(read).unpack_from
+        self._consts = tuple(consts)
+        self._counts = (n_position, n_velocity, n_effort)
 
     def matches(self, data: bytes | memoryview) -> bool:
         """Whether ``data`` is a message of this stream (same length, names and counts)."""
@@ -94,14 +112,14 @@ class JointStateLayout:
 
     def encode(self, stamp_ns: int, position: Sequence[float] = (),
                velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
-        """The CDR bytes of a message of this stream with these stamp (ns) and values."""
-        buf = bytearray(self.template)
+        """The CDR bytes of a message of this stream with these stamp (ns) and values.
+
+        Raises:
+            struct.error: when an array's length is not the stream's.
+        """
+        c0, c1, c2, c3, c4 = self._consts
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-        struct.pack_into('<iI', buf, 4, sec, nsec)
-        for (offset, fmt), values in zip(self._arrays, (position, velocity, effort)):
-            if fmt.size:
-                fmt.pack_into(buf, offset, *values)
-        return bytes(buf)
+        return self._write(c0, sec, nsec, c1, *position, c2, *velocity, c3, *effort, c4)
 
     @staticmethod
     def stamp_ns(data: bytes | memoryview) -> int:
@@ -111,7 +129,16 @@ class JointStateLayout:
 
     def values(self, data: bytes | memoryview) -> tuple[tuple[float, ...], ...]:
         """``(position, velocity, effort)`` of a message of this stream."""
-        return tuple(fmt.unpack_from(data, offset) for offset, fmt in self._arrays)
+        return self.read(data)[1:]
+
+    def read(self, data: bytes | memoryview) -> tuple[int, tuple[float, ...],
+                                                      tuple[float, ...], tuple[float, ...]]:
+        """``(stamp ns, position, velocity, effort)`` of a message of this stream, in one
+        struct call."""
+        flat = self._read(data)
+        n_p, n_v, _ = self._counts
+        a, b = 2 + n_p, 2 + n_p + n_v
+        return flat[0] * 1_000_000_000 + flat[1], flat[2:a], flat[a:b], flat[b:]
 
     def positions_many(self, datas: Sequence[bytes]) -> tuple[np.ndarray, np.ndarray] | None:
         """``(stamps ns (n,) int64, positions (n, n_position) float64)`` of many messages at

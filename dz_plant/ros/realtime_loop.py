@@ -19,7 +19,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from dz_plant.errors import CommandError
 from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.qos import stamp_to_ns
-from dz_plant.ros.take import take_all, wait_for_data
+from dz_plant.ros.take import take, wait_for_data
 from dz_plant.rt import KeepAwake, apply_placement, wait_until
 
 __all__ = ['RealtimeLoop']
@@ -87,7 +87,7 @@ class RealtimeLoop:
             # Block for the answer to the state just published (on a shared CPU it is usually
             # already queued when publish() returns), then sleep to just before the deadline
             # and spin to it: sleep overshoot is the latency tail (p99 70-168 us measured).
-            self._await_answer(waitset, deadline - self._margin_ns)
+            answered = self._await_answer(waitset, deadline - self._margin_ns)
             now = time.monotonic_ns()
             # Far behind (the host stalled us for 20 ms or more): no burst of back-to-back
             # ticks to catch up. The periods that passed are stepped on with the drive's rule
@@ -99,7 +99,8 @@ class RealtimeLoop:
             # against 0.9999 for no clear jitter gain (docs/RELIABILITY.md).
             skip = (now - deadline) // period if now - deadline > _MAX_BEHIND_NS else 0
             now = wait_until(deadline, self._margin_ns)
-            self._take_commands()
+            if not answered:
+                self._take_commands()  # an answer that came in while we slept and spun
             lateness = now - deadline
             with self._lock:
                 # Counted under the lock: a reset served between the count and the step (the
@@ -153,36 +154,55 @@ class RealtimeLoop:
         fresh = self.gate.fresh(self.sim.step_index, self.max_command_age)
         self.sim.step(self._voltage if fresh else 0.0, enabled=enabled)
 
-    def _await_answer(self, waitset: Any, until_ns: int) -> None:
-        """Take commands until the answer to the current state is in, or ``until_ns``."""
+    def _await_answer(self, waitset: Any, until_ns: int) -> bool:
+        """Take commands until the answer to the current state is in (``True``), or until
+        ``until_ns`` (``False``)."""
         sub = self._cmd_sub
         while True:
-            self._take_commands()
-            if self.gate.newest_step == self.sim.step_index or not self._running:
-                return
+            if self._take_commands(until_answered=True) or not self._running:
+                return self._answered()
             remaining = until_ns - time.monotonic_ns()
             if remaining <= 0:
-                return
+                return False
             try:
                 wait_for_data(self.context, waitset, (sub,), remaining)
             except Exception:  # noqa: BLE001 - destroyed at shutdown
-                return
+                return False
 
-    def _take_commands(self) -> None:
+    def _answered(self) -> bool:
+        """Whether the newest accepted command answers the current state."""
+        return self.gate.newest_step == self.sim.step_index
+
+    def _take_commands(self, until_answered: bool = False) -> bool:
         """Take the queued commands (raw CDR, with their publisher's GID) and keep the newest
-        fresh one of the drive's owner."""
-        for data, info in take_all(self._cmd_sub):
+        fresh one of the drive's owner; with ``until_answered``, stop at the answer to the
+        current state. That is one take a tick: on the shared CPU the answer is queued when
+        publish() returns, and the empty takes that followed it (3 takes a tick, 2 empty) cost
+        the tick 40-54 us of its 200 (measured 2026-12-17). Commands queued behind the answer
+        (a rogue's, a duplicate) are taken at the next tick.
+
+        Returns:
+            Whether the current state is answered.
+        """
+        sub = self._cmd_sub
+        while True:
+            taken = take(sub)
+            if taken is None:
+                return self._answered()
+            data, info = taken
             self._on_raw_command(data, info.get('received_timestamp') or time.time_ns(),
                                  info.get('publisher_gid'))
+            if until_answered and self._answered():
+                return True
 
     def _parse_command(self, data: bytes) -> tuple[int, float] | None:
         """``(stamp_ns, voltage)`` of a command in raw CDR, or ``None`` (rejected, counted)."""
         gate = self.gate
         layout = self._cmd_layout
         try:
-            if layout.matches(data):
-                return layout.stamp_ns(data), gate.validate((self.actuated_name,),
-                                                            layout.values(data)[2])
+            if layout.matches(data):  # the names are the layout's: only the voltage to check
+                stamp, _, _, effort = layout.read(data)
+                return stamp, gate.voltage(effort)
             msg = JointStateLayout.decode(data)
             return stamp_to_ns(msg.header.stamp), gate.validate(msg.name, msg.effort)
         except CommandError as err:

@@ -146,13 +146,26 @@ def wait_for_data(context: Any, waitset: Any, subs: Any, timeout_ns: int) -> Non
     set, rebuilt each call; the executors' per-callback rebuild costs more than the loops'
     work). ``waitset`` is an ``_rclpy.WaitSet`` with room for ``len(subs)`` subscriptions.
     The handles are held through the wait, so none is destroyed under it."""
+    if len(subs) == 1:
+        # The 2 kHz loops wait on one subscription: an ExitStack cost 4 us more a wait (5.1
+        # against 0.9 us for the two handles, warm timeit, 2026-12-17).
+        (sub,) = subs
+        with context.handle, sub.handle:
+            _wait(waitset, subs, timeout_ns)
+        return
     with ExitStack() as held:
         held.enter_context(context.handle)
-        waitset.clear_entities()
         for sub in subs:
             held.enter_context(sub.handle)
-            waitset.add_subscription(sub.handle)
-        waitset.wait(max(timeout_ns, 0))
+        _wait(waitset, subs, timeout_ns)
+
+
+def _wait(waitset: Any, subs: Any, timeout_ns: int) -> None:
+    """Fill ``waitset`` with ``subs`` (their handles held by the caller) and wait."""
+    waitset.clear_entities()
+    for sub in subs:
+        waitset.add_subscription(sub.handle)
+    waitset.wait(max(timeout_ns, 0))
 
 
 def take(sub: Any) -> tuple[Any, dict[str, Any]] | None:

@@ -3,7 +3,10 @@ the nodes publish without message objects is the message a subscriber gets, and 
 reader of kept bytes agrees with reading them one by one."""
 from __future__ import annotations
 
+import struct
+
 import numpy as np
+import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
@@ -46,3 +49,17 @@ def test_positions_many_agrees_with_one_by_one_and_refuses_another_stream():
     assert layout.positions_many(datas + [other.encode(0, position=[0.0] * 5)]) is None
     assert layout.positions_many(datas[:3] + [datas[3][:-8]]) is None
     assert layout.positions_many([]) is None
+
+
+def test_read_gives_stamp_and_every_array_of_a_three_array_stream():
+    names = ['cart', 'pole']
+    layout = JointStateLayout(names, 2, 2, 2)
+    stamp = 7 * 1_000_000_000 + 500_000
+    data = layout.encode(stamp, (0.5, -1.25), (2.0, 1e-300), (-3.0, 4.5))
+    assert layout.read(data) == (stamp, (0.5, -1.25), (2.0, 1e-300), (-3.0, 4.5))
+    msg = deserialize_message(data, JointState)
+    assert list(msg.name) == names and list(msg.effort) == [-3.0, 4.5]
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (7, 500_000)
+    # A wrong array length is refused, not written as another message.
+    with pytest.raises(struct.error):
+        layout.encode(stamp, (0.5,), (2.0, 1.0), (0.0, 0.0))

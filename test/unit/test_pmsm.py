@@ -9,6 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from dz_plant.deadzone import DeadZone
+from dz_plant.kernels.plant import S_EFFORT
 from dz_plant.models.pmsm import PMSM, PMSMParams, pmsm_unstructured_torque
 from dz_plant.sensors import Dac, SensorConfig
 from dz_plant.simulator import PlantSimulator
@@ -145,3 +146,25 @@ def test_differenced_velocity_is_the_mean_velocity_with_an_ideal_encoder() -> No
     theta, _ = _analytic(np.array([DT, 2 * DT]), 1.0, 0.0)
     np.testing.assert_allclose(sim.measure().velocity[0], (theta[1] - theta[0]) / DT,
                                atol=1e-8)  # RK4 position error ~1e-12 rad over dt
+
+
+def test_torque_noise_is_one_stream_however_it_is_drawn() -> None:
+    """One draw at a time (the nodes, served from a block) and many at once (the compiled
+    loops) give the seeded generator's one stream, mixed in any order and after a reset: the
+    realtime plant's sensor noise is the offline run's."""
+    sensors = SensorConfig(torque_noise_std=0.02, seed=3)
+
+    def sim() -> PlantSimulator:
+        return PlantSimulator(PMSM(LINEAR), _BYPASS, dt=DT, sensors=sensors)  # type: ignore[arg-type]
+
+    want = np.random.default_rng(3).normal(0.0, 0.02, 4_500)
+    one = sim()
+    assert [one.torque_noise() for _ in range(4_500)] == want.tolist()
+    mixed = sim()
+    got = ([mixed.torque_noise() for _ in range(10)] + mixed.torque_noise(2_500).tolist()
+           + [mixed.torque_noise() for _ in range(1_990)])
+    assert got == want.tolist()
+    mixed.reset()
+    assert mixed.torque_noise() == want[0] and mixed.torque_noise(3).tolist() == want[1:4].tolist()
+    effort = mixed.readings()[3][0]
+    assert effort == float(mixed.s[S_EFFORT]) + want[4]
