@@ -52,6 +52,7 @@ class Measurement:
 #: Torque-sensor noise draws taken from the generator at a time (one realtime second at 2 kHz).
 _NOISE_BLOCK = 2000
 
+
 class PlantSimulator:
     """A plant model driven through a dead-zone by a DAC, observed through emulated sensors.
 

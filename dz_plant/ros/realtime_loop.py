@@ -19,7 +19,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from dz_plant.errors import CommandError
 from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.qos import stamp_to_ns
-from dz_plant.ros.take import take, wait_for_data
+from dz_plant.ros.take import take_all, wait_for_data
 from dz_plant.rt import KeepAwake, apply_placement, wait_until
 
 __all__ = ['RealtimeLoop']
@@ -184,16 +184,12 @@ class RealtimeLoop:
         Returns:
             Whether the current state is answered.
         """
-        sub = self._cmd_sub
-        while True:
-            taken = take(sub)
-            if taken is None:
-                return self._answered()
-            data, info = taken
+        for data, info in take_all(self._cmd_sub):
             self._on_raw_command(data, info.get('received_timestamp') or time.time_ns(),
                                  info.get('publisher_gid'))
             if until_answered and self._answered():
-                return True
+                return True  # the rest stay queued: take_all takes one at a time
+        return self._answered()
 
     def _parse_command(self, data: bytes) -> tuple[int, float] | None:
         """``(stamp_ns, voltage)`` of a command in raw CDR, or ``None`` (rejected, counted)."""
