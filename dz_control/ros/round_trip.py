@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from dz_plant.config import plant_defaults
+
 __all__ = ['ROUND_TRIP_FIGURES', 'platform_round_trip']
 
 #: The numeric figures of :func:`platform_round_trip`.
@@ -35,7 +37,9 @@ ROUND_TRIP_FIGURES = ('on_time_ratio', 'latency_p50_us', 'latency_p99_us', 'jitt
 #: This module, for its child processes (``__name__`` is ``'__main__'`` in a child run with -m).
 _MODULE = 'dz_control.ros.round_trip'
 _PERIOD_NS = 500_000
-_MARGIN_NS = 50_000
+#: The plant's default spin margin: the round trip waits as the tick does (it was a 50 us copy
+#: of its own, left behind when the plant's default became 20 us).
+_MARGIN_NS = int(plant_defaults()['spin_margin_us'].default * 1000)
 #: The ping's sequence number, in the stamp of a one-joint JointState (after the 4-byte CDR
 #: header): the bytes on the wire are the loop's own (76 bytes).
 _SEQ = struct.Struct('<q')
