@@ -42,11 +42,30 @@ def test_realtime_pairs_alternate_their_order_and_leave_a_faulted_run_out(fake_r
     # Pair 1 plain first, pair 2 live first, pair 3 plain first.
     assert fake_runs == ['plain', 'live', 'live', 'plain', 'plain', 'live']
     assert out['faults'] == 1
+    assert (out['faults_without'], out['faults_with_live']) == (0, 1)
     assert out['on_time_without']['n'] == 3 and out['on_time_with_live']['n'] == 2
     assert out['on_time_delta']['n'] == 2  # the pair with the faulted run gives no difference
     assert out['on_time_delta']['median'] == pytest.approx(-0.0005)
     assert out['on_time_delta']['median'] >= -live.LIVE_ON_TIME_DROP
+    # Within the drop, but the view's runs faulted more often than the others: not unchanged.
+    assert out['met'] is False
     json.dumps(out, allow_nan=False)
+
+
+def test_realtime_pairs_meet_the_target_within_the_drop_and_no_extra_fault(fake_runs,
+                                                                           monkeypatch):
+    def run_scenario(name: str, sections: dict[str, Any], taps: Any = None) -> Any:
+        ratio = 0.9985 if taps is not None else 0.9990  # a drop of 0.0005, no fault
+        return type('R', (), {'summary': {'realtime': {'on_time_ratio': ratio}}})()
+    monkeypatch.setattr(live, 'run_scenario', run_scenario)
+    out = live.bench_live_realtime(lambda: {}, repeats=2)
+    assert out['met'] is True and out['target_delta'] == -live.LIVE_ON_TIME_DROP
+
+    def costly(name: str, sections: dict[str, Any], taps: Any = None) -> Any:
+        ratio = 0.9960 if taps is not None else 0.9990  # a drop of 0.003: beyond 0.002
+        return type('R', (), {'summary': {'realtime': {'on_time_ratio': ratio}}})()
+    monkeypatch.setattr(live, 'run_scenario', costly)
+    assert live.bench_live_realtime(lambda: {}, repeats=2)['met'] is False
 
 
 def test_no_ratio_at_all_is_null_not_nan(fake_runs, monkeypatch):
@@ -56,4 +75,5 @@ def test_no_ratio_at_all_is_null_not_nan(fake_runs, monkeypatch):
     out = live.bench_live_realtime(lambda: {}, repeats=2)
     assert out['faults'] == 4 and out['on_time_delta'] == {'median': None, 'min': None,
                                                            'max': None, 'n': 0}
+    assert out['met'] is None  # no difference measured: neither met nor missed
     json.dumps(out, allow_nan=False)

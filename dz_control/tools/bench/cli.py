@@ -52,7 +52,7 @@ from dz_control.ros.probes import (
     recording_once,
 )
 from dz_control.scenario import apply_overrides, load_scenario
-from dz_control.tools.bench.live import LIVE_ON_TIME_DROP, bench_live, bench_live_realtime
+from dz_control.tools.bench.live import bench_live, bench_live_realtime
 from dz_control.tools.bench.offline import (
     bench_batch,
     bench_per_sample,
@@ -349,14 +349,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             elif name == 'live':  # lockstep with and without dz-live (tools/bench/live.py)
                 results['live'] = bench_live(lambda: _pmsm_c4(args.lockstep_s, 'lockstep'),
                                              args.repeats)
-                # And the realtime on-time ratio with and without it: two pairs of runs of at
-                # most 10 s (the ratio's run-to-run spread on a host that holds: 0.0003).
+                # And the realtime on-time ratio with and without it: --repeats pairs of runs
+                # of at most 10 s. Two pairs were too few: on session 10's host, which held the
+                # loop, the ratio of 10 s runs spread 0.9973-0.9986 without any view, so one
+                # pair's difference is as likely noise as the view's cost.
                 rt_s = min(args.realtime_s, 10.0)
-                live_rt = bench_live_realtime(lambda: _pmsm_c4(rt_s, 'realtime'), 2)
-                delta = live_rt['on_time_delta']['median']
-                live_rt['target_delta'] = -LIVE_ON_TIME_DROP
-                live_rt['met'] = None if delta is None else delta >= -LIVE_ON_TIME_DROP
-                results['live']['realtime'] = live_rt
+                results['live']['realtime'] = bench_live_realtime(
+                    lambda: _pmsm_c4(rt_s, 'realtime'), max(args.repeats, 2))
             bar.update(note=f'{name}: {time.monotonic() - t:.1f} s')
     except (DzServoError, OSError) as err:
         return report_error('dz-bench', err)

@@ -120,14 +120,17 @@ def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
 
     Returns:
         ``on_time_without``, ``on_time_with_live`` and ``on_time_delta`` (with minus without,
-        per pair in which both gave a ratio), each median and spread, ``faults``, and
-        ``client_messages`` (what the client got from each run with the view).
+        per pair in which both gave a ratio), each median and spread; ``faults`` and, apart,
+        ``faults_without`` / ``faults_with_live``; ``target_delta``; ``met`` (the median
+        difference within :data:`LIVE_ON_TIME_DROP` and no more faults with the view than
+        without; ``None`` when no pair gave a difference); and ``client_messages`` (what the
+        client got from each run with the view).
     """
     without: list[float] = []
     with_live: list[float] = []
     deltas: list[float] = []
     messages: list[float] = []
-    faults = 0
+    faults_without = faults_with_live = 0
     for i in range(repeats):
         if i % 2 == 0:
             base = _faulted_none(lambda: _plain_run(make_sections, _on_time))
@@ -141,13 +144,22 @@ def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
         messages.append(float(got.get('messages', 0)))
         if i % 2 == 1:
             base = _faulted_none(lambda: _plain_run(make_sections, _on_time))
-        faults += (base is None) + (live is None)
+        faults_without += base is None
+        faults_with_live += live is None
         without += [] if base is None else [base]
         with_live += [] if live is None else [live]
         if base is not None and live is not None:
             deltas.append(live - base)
+    delta = _spread(deltas)
+    # Unchanged: the pairs' median difference within the drop, and no run more faulted with
+    # the view than without (a faulted run gives no ratio, so its pair gives no difference:
+    # counted apart, a fault with the view would otherwise leave the figure unharmed).
+    met = (None if delta['median'] is None
+           else delta['median'] >= -LIVE_ON_TIME_DROP and faults_with_live <= faults_without)
     return {'on_time_without': _spread(without), 'on_time_with_live': _spread(with_live),
-            'on_time_delta': _spread(deltas), 'faults': faults,
+            'on_time_delta': delta, 'faults': faults_without + faults_with_live,
+            'faults_without': faults_without, 'faults_with_live': faults_with_live,
+            'target_delta': -LIVE_ON_TIME_DROP, 'met': met,
             'client_messages': _spread(messages)}
 
 
