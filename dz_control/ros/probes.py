@@ -81,8 +81,10 @@ def realtime_once(sections: dict[str, dict[str, Any]], workdir: Path,
     out['bag_consistent'] = bool(
         rec.get('/joint_states') == steps + 1 - overruns and rt['skipped_states'] is not None
         and abs(rec.get('/drive/command', 0) + rt['skipped_states'] - (steps + 1)) <= 1)
+    # With what the check subtracts, so that a run found inconsistent can be checked by hand.
     out['bag_counts'] = {'joint_states': rec.get('/joint_states'),
-                         'drive_command': rec.get('/drive/command'), 'steps': steps}
+                         'drive_command': rec.get('/drive/command'), 'steps': steps,
+                         'overruns': overruns, 'skipped_states': rt['skipped_states']}
     return out
 
 

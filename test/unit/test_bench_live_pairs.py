@@ -43,6 +43,8 @@ def test_realtime_pairs_alternate_their_order_and_leave_a_faulted_run_out(fake_r
     assert fake_runs == ['plain', 'live', 'live', 'plain', 'plain', 'live']
     assert out['faults'] == 1
     assert (out['faults_without'], out['faults_with_live']) == (0, 1)
+    assert out['failures'] == [{'variant': 'with_live',
+                                'error': 'DriveFault: following error |e| = 0.2 > 0.05'}]
     assert out['on_time_without']['n'] == 3 and out['on_time_with_live']['n'] == 2
     assert out['on_time_delta']['n'] == 2  # the pair with the faulted run gives no difference
     assert out['on_time_delta']['median'] == pytest.approx(-0.0005)

@@ -121,7 +121,8 @@ def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
     Returns:
         ``on_time_without``, ``on_time_with_live`` and ``on_time_delta`` (with minus without,
         per pair in which both gave a ratio), each median and spread; ``faults`` and, apart,
-        ``faults_without`` / ``faults_with_live``; ``target_delta``; ``met`` (the median
+        ``faults_without`` / ``faults_with_live``, with ``failures`` (each failed run's
+        variant and error); ``target_delta``; ``met`` (the median
         difference within :data:`LIVE_ON_TIME_DROP` and no more faults with the view than
         without; ``None`` when no pair gave a difference); and ``client_messages`` (what the
         client got from each run with the view).
@@ -131,19 +132,22 @@ def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
     deltas: list[float] = []
     messages: list[float] = []
     faults_without = faults_with_live = 0
+    failures: list[dict[str, str]] = []
     for i in range(repeats):
         if i % 2 == 0:
-            base = _faulted_none(lambda: _plain_run(make_sections, _on_time))
+            base = _faulted_none(lambda: _plain_run(make_sections, _on_time), failures,
+                                 'without')
         got: dict[str, Any] = {}
 
         def live_once() -> float:
             value, counts, _ = _live_run(make_sections, _on_time)
             got.update(counts)
             return value
-        live = _faulted_none(live_once)
+        live = _faulted_none(live_once, failures, 'with_live')
         messages.append(float(got.get('messages', 0)))
         if i % 2 == 1:
-            base = _faulted_none(lambda: _plain_run(make_sections, _on_time))
+            base = _faulted_none(lambda: _plain_run(make_sections, _on_time), failures,
+                                 'without')
         faults_without += base is None
         faults_with_live += live is None
         without += [] if base is None else [base]
@@ -159,7 +163,7 @@ def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
     return {'on_time_without': _spread(without), 'on_time_with_live': _spread(with_live),
             'on_time_delta': delta, 'faults': faults_without + faults_with_live,
             'faults_without': faults_without, 'faults_with_live': faults_with_live,
-            'target_delta': -LIVE_ON_TIME_DROP, 'met': met,
+            'target_delta': -LIVE_ON_TIME_DROP, 'met': met, 'failures': failures,
             'client_messages': _spread(messages)}
 
 
@@ -171,12 +175,17 @@ def _on_time(summary: dict[str, Any]) -> float:
     return float(summary['realtime']['on_time_ratio'])
 
 
-def _faulted_none(run: Callable[[], float]) -> float | None:
+def _faulted_none(run: Callable[[], float], failures: list[dict[str, str]] | None = None,
+                  variant: str = '') -> float | None:
     """``run()``, or ``None`` when the run faulted or could not start (its figure does not
-    exist: on a host too slow for the loop, plant/reset may go unanswered)."""
+    exist: on a host too slow for the loop, plant/reset may go unanswered); what stopped it
+    is appended to ``failures`` as ``{'variant', 'error'}`` (a count alone did not say
+    whether the view's run faulted mid-run or never started)."""
     try:
         return run()
-    except (DriveFault, RunError):
+    except (DriveFault, RunError) as err:
+        if failures is not None:
+            failures.append({'variant': variant, 'error': f'{type(err).__name__}: {err}'})
         return None
 
 
