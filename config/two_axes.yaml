@@ -129,6 +129,12 @@
     # within 0.2 s here, since h_r^2 grows with (k_z e')^2 and pushes the gain past the discrete
     # limit (~76 N m s/rad for theta_hat_1 = 0.06). 40 keeps half of it as margin.
     gains.robust_gain_limit: 40.0  # N m s/rad; printed gains: --set gains.robust_gain_limit=0.0
+    # Not in the paper either: lambda_hat's leakage bounds it only at lambda_0 + psi_f z^2 /
+    # gamma_f, so a loop that ran late for a while (realtime, processes unplaced) wound it from
+    # 1.5 to 97,000 in 2.2 s: u -7.5e5 N m, +-10 V chatter, |e| under the fault limit. 10 keeps
+    # the gain on z at most 0.5 + 40 + 10 (psi_f <= 1), two thirds of the ~76 limit; nominal
+    # runs stay at 1.50-1.51, so no paper figure changes. Paper's law: 0.0 (no cap).
+    gains.fuzzy_gain_limit: 10.0   # unitless; see dz_control/controllers/adaptive.py
 /**/run:
   ros__parameters:
     duration_s: 10.0             # s of sim time per run (the paper's figures show ~10 s)

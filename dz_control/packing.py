@@ -89,6 +89,7 @@ def adaptive_block(params: Any, joint: int, fuzzy: bool) -> _F64:
     g[ka.A_BD] = params.b_d
     g[ka.A_EFFORT_LIMIT] = params.effort_limit
     g[ka.A_GAIN_LIMIT] = params.robust_gain_limit
+    g[ka.A_LAMBDA_MAX] = params.fuzzy_gain_limit
     g[ka.A_TWO] = 2.0
     g[ka.A_PSI_DEN] = 4.0 * float(params.beta_f) ** 2   # a Python float's ** is C pow
     g[ka.A_SPAN] = ka.bound_span(g[ka.A_THMIN:ka.A_THMIN + 3], g[ka.A_THMAX:ka.A_THMAX + 3])

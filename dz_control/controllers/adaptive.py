@@ -39,6 +39,18 @@ Discrete-time choices (the paper gives continuous laws and a 2 kHz loop):
   the region after ~0.16 s and ends in a +-10 V bang-bang limit cycle; the linearized loop (ZOH,
   backward-difference velocity) is stable for a total gain on ``z`` below ~76 at
   ``theta_hat_1 = 0.06``, so ``config/pmsm.yaml`` caps ``k_r`` at 40 (test_adaptive.py).
+* ``fuzzy_gain_limit`` (0 = off) caps ``lambda_hat``, which the paper leaves free: its
+  leakage bounds it only at ``lambda_0 + psi_f z^2 / gamma_f``, so a velocity error that makes
+  ``|z|`` large for a while (``z`` holds ``k_z e`` with ``k_z = 1000``) raises the gain on ``z``
+  past the discrete stability limit above, the loop chatters at the DAC's +-10 V, ``|z|`` stays
+  large and ``lambda_hat`` climbs on. Seen in realtime when the loop ran late (processes
+  unplaced, late ticks 14-18%; session 10): ``lambda_hat`` 1.5 -> 97,000 within 2.2 s,
+  ``u`` to -7.5e5 N m, while ``|e|`` stayed under the 0.05 rad following-error limit, so
+  nothing faulted. ``config/pmsm.yaml`` caps it at 10: with ``psi_f <= 1`` (the basis is
+  normalized, ``4 beta_f^2 = 1``), the gain on ``z`` is at most ``k_a + k_r + lambda_hat
+  psi_f = 0.5 + 40 + 10``, two thirds of the ~76 limit, and ``lambda_hat`` keeps room to
+  adapt to 6-7 times its nominal. In the nominal runs ``lambda_hat`` stays at 1.50-1.51 (C1-C4, 10 s offline),
+  so the cap changes none of the paper's figures.
 * ``m_d`` (eq. 27) prints ``[1, x1, x_eq]``; we read ``x_eq`` as ``x2eq``, the only such symbol.
 """
 from __future__ import annotations
@@ -105,6 +117,8 @@ class AdaptiveRobustGains:
     effort_limit: float = _pos(0.0, 'clip |u| to this effort, 0 = no limit [N m]', False)
     robust_gain_limit: float = _pos(
         0.0, 'cap of the robust gain h_r^2/(4 eps), 0 = no cap [N m s/rad]', False)
+    fuzzy_gain_limit: float = _pos(
+        0.0, 'cap of the fuzzy gain lambda_hat (AFRC), 0 = no cap [unitless]', False)
 
     def __post_init__(self) -> None:
         for name in ('gamma', 'theta_min', 'theta_max', 'theta_0'):

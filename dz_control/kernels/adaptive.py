@@ -9,7 +9,8 @@ With ``e = x1 - x_d`` (the equations and discrete-time choices are documented in
     m_d = ||xi|| sqrt(1 + x1^2 + x2eq^2) + 1,   psi_f = ||xi||^2 / (4 beta_f^2)
 
 then ``theta_hat += dt Proj(Gamma phi z)`` clipped to the bounds and (AFRC) ``lambda_hat +=
-dt k_f (psi_f z^2 - gamma_f (lambda_hat - lambda_0))``.
+dt k_f (psi_f z^2 - gamma_f (lambda_hat - lambda_0))``, capped at ``fuzzy_gain_limit`` when
+one is set (see :mod:`dz_control.controllers.adaptive`).
 
 Gains block (float64, shape ``(A_SIZE,)``), at the offsets ``A_*``::
 
@@ -26,6 +27,7 @@ Gains block (float64, shape ``(A_SIZE,)``), at the offsets ``A_*``::
     A_TWO        2.0: the exponent of the NumPy code's scalar ``x ** 2`` (see below)
     A_PSI_DEN    4 beta_f^2 (-), as ``4.0 * beta_f ** 2`` (C ``pow``)
     A_SPAN       ||theta_max - theta_min|| (:func:`bound_span`)
+    A_LAMBDA_MAX cap of lambda_hat (-), 0 = off (``fuzzy_gain_limit``)
 
 The last two are constants of the run, formed once when the block is packed rather than per
 sample (a ``pow`` and a square root of the roughly 30 libm calls of a sample); the values are
@@ -58,7 +60,7 @@ import numpy as np
 from dz_control.kernels.npops import dot, fma, np_clip, np_minimum, pow_
 from dz_plant.kernels.jit import kernel
 
-__all__ = ['AS_LAMBDA', 'bound_span', 'AS_SIZE', 'AS_THETA', 'AS_WORK', 'A_SIZE', 'FUZZY_N', 'FUZZY_SCALE',
+__all__ = ['A_LAMBDA_MAX', 'AS_LAMBDA', 'bound_span', 'AS_SIZE', 'AS_THETA', 'AS_WORK', 'A_SIZE', 'FUZZY_N', 'FUZZY_SCALE',
            'FUZZY_WIDTH', 'N_SIGNALS', 'SIGNALS', 'adaptive_reset', 'adaptive_step',
            'fuzzy_basis', 'project']
 
@@ -66,8 +68,8 @@ __all__ = ['AS_LAMBDA', 'bound_span', 'AS_SIZE', 'AS_THETA', 'AS_WORK', 'A_SIZE'
 A_FUZZY, A_JOINT, A_KZ, A_KA = range(4)
 A_GAMMA, A_THMIN, A_THMAX, A_TH0 = 4, 7, 10, 13
 A_BETA_F, A_KF, A_GAMMA_F, A_LAMBDA0, A_EPS, A_BD = range(16, 22)
-A_EFFORT_LIMIT, A_GAIN_LIMIT, A_TWO, A_PSI_DEN, A_SPAN = range(22, 27)
-A_SIZE = 27
+A_EFFORT_LIMIT, A_GAIN_LIMIT, A_TWO, A_PSI_DEN, A_SPAN, A_LAMBDA_MAX = range(22, 28)
+A_SIZE = 28
 # -- state block ----------------------------------------------------------------------------
 AS_THETA, AS_LAMBDA, AS_WORK = 0, 3, 4
 AS_SIZE = 11
@@ -200,5 +202,9 @@ def adaptive_step(g: np.ndarray, s: np.ndarray, x1: float, x2: float, x_d: float
         update = project(theta, g[A_GAMMA + i] * phi_i * z, lo, hi)
         s[AS_THETA + i] = np_clip(theta + dt * update, lo, hi)
     if fuzzy:
-        s[AS_LAMBDA] = lam + dt * g[A_KF] * (psi_f * z * z - g[A_GAMMA_F] * (lam - g[A_LAMBDA0]))
+        lam = lam + dt * g[A_KF] * (psi_f * z * z - g[A_GAMMA_F] * (lam - g[A_LAMBDA0]))
+        limit = g[A_LAMBDA_MAX]
+        if limit > 0.0:
+            lam = np_minimum(lam, limit)
+        s[AS_LAMBDA] = lam
     return u

@@ -121,6 +121,8 @@ def _hand_step(gains: AdaptiveRobustGains, fuzzy: bool, x1: float, x2: float,
             upd = 0.0
         new_th.append(min(max(th[i] + DT * upd, g.theta_min[i]), g.theta_max[i]))
     lam = g.lambda_0 + (DT * g.k_f * (psi * z * z - g.gamma_f * 0.0) if fuzzy else 0.0)
+    if fuzzy and g.fuzzy_gain_limit > 0:
+        lam = min(lam, g.fuzzy_gain_limit)
     return {'u': u_a + u_f + u_r, 'u_a': u_a, 'u_f': u_f, 'u_r': u_r, 'z': z,
             'theta_1': new_th[0], 'theta_2': new_th[1], 'theta_3': new_th[2], 'lambda': lam}
 
@@ -134,8 +136,9 @@ _REF = ReferenceSample(0.1 - 4e-5, 0.25, -1.0)
 @pytest.mark.parametrize('gains', [
     AdaptiveRobustGains(),                                    # printed values
     AdaptiveRobustGains(robust_gain_limit=40.0),              # the scenario's cap
+    AdaptiveRobustGains(fuzzy_gain_limit=1.5),                # lambda_hat capped at lambda_0
     AdaptiveRobustGains(theta_0=(0.06, 1.0, -0.1)),           # at bounds: 1 and 3 freeze
-], ids=['printed', 'capped', 'at-bounds'])
+], ids=['printed', 'capped', 'fuzzy-capped', 'at-bounds'])
 def test_step_matches_hand_computation(cls: type[AdaptiveRobust],
                                        gains: AdaptiveRobustGains) -> None:
     ctrl = cls(gains)
@@ -153,6 +156,31 @@ def test_step_matches_hand_computation(cls: type[AdaptiveRobust],
         assert -s['u_r'] / s['z'] > 1000.0
     else:
         np.testing.assert_allclose(-s['u_r'] / s['z'], gains.robust_gain_limit, rtol=1e-12)
+
+
+def test_fuzzy_gain_cap_bounds_lambda_hat_where_the_leakage_alone_lets_it_wind_up() -> None:
+    """A velocity error of -40 rad/s held for 2 s (z = -40, the size a late realtime loop
+    reached): the paper's law lets lambda_hat climb toward lambda_0 + psi_f z^2 / gamma_f
+    (hundreds); the cap holds it at 10, and the fuzzy gain on z with it."""
+    ref = ReferenceSample(0.1, 40.25, 0.0)  # e = 0, e' = -40 rad/s: z = -40
+    free, capped = AFRC(), AFRC(AdaptiveRobustGains(fuzzy_gain_limit=10.0))
+    for _ in range(int(2.0 / DT)):
+        free.step(_state(_X1, _X2), ref, DT)
+        capped.step(_state(_X1, _X2), ref, DT)
+    assert free.lambda_hat > 100.0, free.lambda_hat
+    assert capped.lambda_hat == 10.0
+    capped.step(_state(_X1, _X2), ref, DT)
+    s = capped.signals()
+    assert abs(s['u_f'] / s['z']) <= 10.0  # lambda_hat psi_f, psi_f <= 1 here
+
+
+def test_fuzzy_gain_cap_is_off_at_zero_and_leaves_a_nominal_run_bitwise() -> None:
+    """The cap binds only above it: at the nominal lambda_hat (1.5) the capped law is the
+    paper's, bit for bit."""
+    a, b = AFRC(), AFRC(AdaptiveRobustGains(fuzzy_gain_limit=10.0))
+    for _ in range(200):
+        assert a.step(_state(_X1, _X2), _REF, DT) == b.step(_state(_X1, _X2), _REF, DT)
+    assert a.lambda_hat == b.lambda_hat < 10.0
 
 
 def test_at_bounds_case_freezes_outward_components() -> None:

@@ -110,6 +110,7 @@ NOTES = {
              'controller.deadzone.m_p', 'controller.gains.theta_min',
              'controller.gains.lambda_0', 'controller.gains.eps', 'controller.gains.b_d',
              'controller.gains.effort_limit', 'controller.gains.robust_gain_limit',
+             'controller.gains.fuzzy_gain_limit',
              'identify.sweep.v_min', 'identify.sweep.step_v', 'identify.sweep.settle_s',
              'identify.sweep.hold_s', 'identify.outlier_threshold'),
 }
