@@ -49,8 +49,8 @@ Discrete-time choices (the paper gives continuous laws and a 2 kHz loop):
   nothing faulted. ``config/pmsm.yaml`` caps it at 10: with ``psi_f <= 1`` (the basis is
   normalized, ``4 beta_f^2 = 1``), the gain on ``z`` is at most ``k_a + k_r + lambda_hat
   psi_f = 0.5 + 40 + 10``, two thirds of the ~76 limit, and ``lambda_hat`` keeps room to
-  adapt to 6-7 times its nominal. In the nominal runs ``lambda_hat`` stays at 1.50-1.51 (C1-C4, 10 s offline),
-  so the cap changes none of the paper's figures.
+  adapt to 6-7 times its nominal. In the nominal runs ``lambda_hat`` stays at 1.50-1.51
+  (C1-C4, 10 s offline), so the cap changes none of the paper's figures.
 * ``m_d`` (eq. 27) prints ``[1, x1, x_eq]``; we read ``x_eq`` as ``x2eq``, the only such symbol.
 """
 from __future__ import annotations

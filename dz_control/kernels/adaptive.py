@@ -60,8 +60,8 @@ import numpy as np
 from dz_control.kernels.npops import dot, fma, np_clip, np_minimum, pow_
 from dz_plant.kernels.jit import kernel
 
-__all__ = ['A_LAMBDA_MAX', 'AS_LAMBDA', 'bound_span', 'AS_SIZE', 'AS_THETA', 'AS_WORK', 'A_SIZE', 'FUZZY_N', 'FUZZY_SCALE',
-           'FUZZY_WIDTH', 'N_SIGNALS', 'SIGNALS', 'adaptive_reset', 'adaptive_step',
+__all__ = ['A_LAMBDA_MAX', 'AS_LAMBDA', 'bound_span', 'AS_SIZE', 'AS_THETA', 'AS_WORK', 'A_SIZE',
+           'FUZZY_N', 'FUZZY_SCALE', 'FUZZY_WIDTH', 'N_SIGNALS', 'SIGNALS', 'adaptive_reset', 'adaptive_step',
            'fuzzy_basis', 'project']
 
 # -- gains block ----------------------------------------------------------------------------

@@ -133,10 +133,13 @@ def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
     messages: list[float] = []
     faults_without = faults_with_live = 0
     failures: list[dict[str, str]] = []
+
+    def plain_once() -> float | None:
+        return _faulted_none(lambda: _plain_run(make_sections, _on_time), failures, 'without')
+
     for i in range(repeats):
         if i % 2 == 0:
-            base = _faulted_none(lambda: _plain_run(make_sections, _on_time), failures,
-                                 'without')
+            base = plain_once()
         got: dict[str, Any] = {}
 
         def live_once() -> float:
@@ -146,8 +149,7 @@ def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
         live = _faulted_none(live_once, failures, 'with_live')
         messages.append(float(got.get('messages', 0)))
         if i % 2 == 1:
-            base = _faulted_none(lambda: _plain_run(make_sections, _on_time), failures,
-                                 'without')
+            base = plain_once()
         faults_without += base is None
         faults_with_live += live is None
         without += [] if base is None else [base]
@@ -175,8 +177,8 @@ def _on_time(summary: dict[str, Any]) -> float:
     return float(summary['realtime']['on_time_ratio'])
 
 
-def _faulted_none(run: Callable[[], float], failures: list[dict[str, str]] | None = None,
-                  variant: str = '') -> float | None:
+def _faulted_none(run: Callable[[], float], failures: list[dict[str, str]],
+                  variant: str) -> float | None:
     """``run()``, or ``None`` when the run faulted or could not start (its figure does not
     exist: on a host too slow for the loop, plant/reset may go unanswered); what stopped it
     is appended to ``failures`` as ``{'variant', 'error'}`` (a count alone did not say
@@ -184,8 +186,7 @@ def _faulted_none(run: Callable[[], float], failures: list[dict[str, str]] | Non
     try:
         return run()
     except (DriveFault, RunError) as err:
-        if failures is not None:
-            failures.append({'variant': variant, 'error': f'{type(err).__name__}: {err}'})
+        failures.append({'variant': variant, 'error': f'{type(err).__name__}: {err}'})
         return None
 
 
