@@ -53,8 +53,9 @@ import time
 from collections.abc import Iterable
 from typing import BinaryIO
 
-__all__ = ['BACKGROUND_THREADS', 'KeepAwake', 'apply_placement', 'freeze_heap', 'last_cpu',
-           'pin_threads', 'set_realtime_priority', 'thread_ids', 'thread_name', 'wait_until']
+__all__ = ['BACKGROUND_THREADS', 'LOOP_SWITCH_INTERVAL_S', 'KeepAwake', 'apply_placement',
+           'freeze_heap', 'last_cpu', 'pin_threads', 'prompt_gil_handoff', 'release_gil_handoff',
+           'set_realtime_priority', 'thread_ids', 'thread_name', 'wait_until']
 
 
 def wait_until(deadline_ns: int, margin_ns: int) -> int:
@@ -255,7 +256,38 @@ def freeze_heap() -> None:
     SCHED_FIFO holds the shared CPU for all of it."""
     gc.collect()
     gc.freeze()
-    # A thread waiting for the GIL asks the holder to drop it only after one switch interval
-    # (5 ms by default): the tick thread waited that long behind the executor thread. With the
-    # executor at normal scheduling below the loop, 20 us bounds that wait.
-    sys.setswitchinterval(2e-5)
+    prompt_gil_handoff()
+
+
+#: The interpreter's switch interval while a 2 kHz loop thread shares its process (s). A thread
+#: waiting for the GIL asks the holder to drop it only after one switch interval (5 ms by
+#: default): the tick thread waited that long behind the executor thread. With the executor at
+#: normal scheduling below the loop, 20 us bounds that wait.
+LOOP_SWITCH_INTERVAL_S = 2e-5
+_PROMPT_HOLDERS: list[float] = []   # the switch interval before the first holder, per holder
+
+
+def prompt_gil_handoff() -> None:
+    """Set the interpreter's switch interval to :data:`LOOP_SWITCH_INTERVAL_S` for a loop
+    thread that must get the GIL within microseconds; :func:`release_gil_handoff` undoes it
+    once the last caller is done (calls nest: two plants in one process keep it until both
+    stopped).
+
+    Not only for the executables: a realtime plant composed in a Python process (a test, the
+    API) kept the default 5 ms and its tick thread starved behind the executor's thread. The
+    realtime identification sweep, plant and identify node in one process, measured
+    2026-12-17, three runs each: default interval, 1,052-2,357 ticks stepped over (stalls over
+    20 ms), answers up to 24 ms late, and 2 of 3 sweeps refused as non-monotonic; 20 us, no
+    tick stepped over, answers at most 5.5-13 ms late, 3 of 3 fits.
+    """
+    _PROMPT_HOLDERS.append(sys.getswitchinterval())
+    sys.setswitchinterval(LOOP_SWITCH_INTERVAL_S)
+
+
+def release_gil_handoff() -> None:
+    """Undo one :func:`prompt_gil_handoff`; the last one restores the interval from before the
+    first. A release without a matching call does nothing."""
+    if _PROMPT_HOLDERS:
+        before = _PROMPT_HOLDERS.pop()
+        if not _PROMPT_HOLDERS:
+            sys.setswitchinterval(before)

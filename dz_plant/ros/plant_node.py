@@ -90,7 +90,7 @@ from dz_plant.ros.qos import (
 )
 from dz_plant.ros.realtime_loop import RealtimeLoop
 from dz_plant.ros.take import create_gid_subscription
-from dz_plant.rt import KeepAwake, freeze_heap
+from dz_plant.rt import KeepAwake, freeze_heap, release_gil_handoff
 from dz_plant.signals import as_error, defer_signals, stop_code
 
 __all__ = ['PlantNode', 'main']
@@ -195,6 +195,7 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         self._msg.name = list(self.joint_names)
 
         self._thread: threading.Thread | None = None
+        self._handoff_released = False
         self._running = False
         if self.lockstep:
             self._start_timer = self.create_timer(0.005, self._lockstep_start, clock=steady)
@@ -409,6 +410,9 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         self._running = False
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
+        if self._thread is not None and not self._handoff_released:
+            self._handoff_released = True
+            release_gil_handoff()
         if self._io is not None:
             self._io.destroy_node()
         super().destroy_node()

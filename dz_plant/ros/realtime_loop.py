@@ -20,7 +20,7 @@ from dz_plant.errors import CommandError
 from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.qos import stamp_to_ns
 from dz_plant.ros.take import take_all, wait_for_data
-from dz_plant.rt import KeepAwake, apply_placement, wait_until
+from dz_plant.rt import KeepAwake, apply_placement, prompt_gil_handoff, wait_until
 
 __all__ = ['RealtimeLoop']
 
@@ -38,6 +38,7 @@ class RealtimeLoop:
         self._start_timer.cancel()
         if self._thread is None:
             self._running = True
+            prompt_gil_handoff()   # released in destroy_node (plant_node.py)
             self._thread = threading.Thread(target=self._realtime_loop, name='plant-rt',
                                             daemon=True)
             self._thread.start()

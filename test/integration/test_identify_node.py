@@ -8,6 +8,7 @@ the failure paths (nothing written).
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,7 @@ from dz_control.ros.record_node import Recorder
 from dz_control.scenario import load_scenario
 from dz_plant.errors import ParameterError
 from dz_plant.ros.plant_node import PlantNode
+from dz_plant.rt import LOOP_SWITCH_INTERVAL_S
 
 from .conftest import spin_until
 
@@ -112,11 +114,19 @@ def test_realtime_recovers_paper_deadzone(context, nodes, tmp_path):
     out = tmp_path / 'identified.yaml'
     # A realtime loop answers a few samples late (more under load): the default 20 ms settle.
     sweep = {**SHORT, 'sweep.settle_s': 0.02}
+    before = sys.getswitchinterval()
     node, _ = _run(context, nodes, plant, {**sweep, 'output': str(out)}, timeout_s=60.0)
+    # The tick thread shares this process's GIL: the plant asks for a 20 us hand-off while it
+    # runs (with the default 5 ms, 2 of 3 sweeps here were refused, dz_plant/rt.py) and gives
+    # the interval back when it is destroyed.
+    assert sys.getswitchinterval() == pytest.approx(LOOP_SWITCH_INTERVAL_S)
     assert node.finished.result() is True, node.error
     _check_recovered(node.fit, PAPER)
     _check_file(out, node.fit)
     assert plant.sim.locked is False
+    nodes.remove(plant)
+    plant.destroy_node()
+    assert sys.getswitchinterval() == pytest.approx(before)
 
 
 @pytest.mark.slow

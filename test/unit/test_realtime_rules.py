@@ -15,7 +15,8 @@ from dz_control.realtime import REALTIME_KEYS, format_realtime, realtime_summary
 from dz_plant.drive import CommandGate, Histogram, SendTimes, Watchdog, Window
 from dz_plant.errors import EXIT_FAULT, EXIT_NOT_HELD, DriveFault, RealtimeNotHeld, exit_code
 from dz_plant.ros.dds_profile import PROFILE_ENV, PROFILE_PATH, use_profile
-from dz_plant.rt import KeepAwake, apply_placement
+from dz_plant.rt import (LOOP_SWITCH_INTERVAL_S, KeepAwake, apply_placement, prompt_gil_handoff,
+                         release_gil_handoff)
 
 
 def test_fresh_command_rule_counts_old_answers_stale():
@@ -164,6 +165,23 @@ def test_missing_diagnostics_give_null_with_a_reason_never_nan_or_negative():
 def test_fault_and_not_held_have_their_own_documented_exit_codes():
     assert exit_code(DriveFault('x')) == EXIT_FAULT == 4
     assert exit_code(RealtimeNotHeld('x')) == EXIT_NOT_HELD == 5
+
+
+def test_gil_handoff_nests_and_the_last_release_restores_the_interval():
+    before = sys.getswitchinterval()
+    assert before != LOOP_SWITCH_INTERVAL_S   # the interpreter's default, 5 ms
+    try:
+        prompt_gil_handoff()
+        prompt_gil_handoff()                  # a second loop thread in the same process
+        assert sys.getswitchinterval() == pytest.approx(LOOP_SWITCH_INTERVAL_S)
+        release_gil_handoff()                 # the first to stop must not undo the other's
+        assert sys.getswitchinterval() == pytest.approx(LOOP_SWITCH_INTERVAL_S)
+        release_gil_handoff()
+        assert sys.getswitchinterval() == pytest.approx(before)
+        release_gil_handoff()                 # unmatched: nothing to undo
+        assert sys.getswitchinterval() == pytest.approx(before)
+    finally:
+        sys.setswitchinterval(before)
 
 
 def test_placement_off_is_a_no_op():
