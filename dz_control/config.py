@@ -102,6 +102,13 @@ def _spec_table(controller: str, cls: type[Controller]) -> dict[str, ParamSpec]:
         'cpu': ParamSpec(
             -1, "realtime executable: the CPU every thread is pinned to, the plant's (-1 = the "
             'last CPU, -2 = no pinning) [unitless]', -2, 4095),
+        'record_ring_command': ParamSpec(
+            '', 'realtime: the shared-memory ring (dz_plant/record_ring.py) each published '
+            "command is also written to, for dz-run's recorder; '' = none (dz-run sets it) "
+            '[unitless]'),
+        'record_ring_analysis': ParamSpec(
+            '', 'realtime: the ring each controller/analysis message is also written to, '
+            "for dz-run's recorder and summary; '' = none (dz-run sets it) [unitless]"),
         'busy_poll_s': ParamSpec(
             0.002, 'lockstep executable: busy-poll joint_states this long after each state '
             'before blocking; 0 = always block. In realtime the loop always blocks: a '

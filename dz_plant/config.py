@@ -111,6 +111,10 @@ def _top_level_specs() -> dict[str, ParamSpec]:
             4, 'realtime: a command is applied only if it answers one of the last '
             'max_command_age samples (1 = only the answer to the previous state); any other '
             'command is counted stale and does not feed the watchdog [samples]', 1, 1000),
+        'record_ring': ParamSpec(
+            '', 'realtime: the shared-memory ring (dz_plant/record_ring.py) each published '
+            "state is also written to, for dz-run's recorder; '' = none (dz-run sets it) "
+            '[unitless]'),
         'realtime_priority': ParamSpec(
             80, 'realtime executable: SCHED_FIFO priority of the tick thread, below the DDS '
             'threads (dds_priority) and the controller (0 = normal scheduling for every '

@@ -46,7 +46,8 @@ from dz_control.ros.processes import (
     stop_processes,
     write_params_file,
 )
-from dz_control.ros.record_node import Recorder
+from dz_control.ros.record_node import DEFAULT_TOPICS, Recorder
+from dz_control.ros.ring_feed import RING_TOPICS, RingFeed, use_rings
 from dz_control.ros.run_end import track_locks, wind_down
 from dz_control.ros.spinner import REALTIME_NAP_S, DirectSpinner, hot_subscriptions
 from dz_control.runsummary import locked_intervals, tracking_figures
@@ -176,6 +177,12 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
         plant_params.update(wait_for_reset=True, wait_for_commander=False, cpu=rt_cpu)
         if int(controller_params.get('cpu', -1)) == -1:
             controller_params['cpu'] = rt_cpu  # the plant's CPU, unless the user chose one
+    # Realtime processes write the hot topics to rings this process reads (ring_feed.py):
+    # dz-run is then no DDS reader of them, and the loop's CPU makes no delivery to it.
+    feed = RingFeed() if processes and realtime and use_rings(sections['run']) else None
+    if feed is not None:
+        plant_params.update(feed.parameters()['plant'])
+        controller_params.update(feed.parameters()['controller'])
     duration = sections['run']['duration_s']
     axis = axis_node_args(namespace)  # namespace= and the /clock remap, for every node
     context = Context()
@@ -270,7 +277,9 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
                     lock_events.append((int_or(plant_diag.get('step'), 0),
                                         plant_diag['rotor_locked'] == 'true'))
 
-            if processes:  # in one process the controller hands the bytes over directly
+            if feed is not None:
+                feed.feed('controller/analysis', lambda _seq, _t, data: on_analysis(data))
+            elif processes:  # in one process the controller hands the bytes over directly
                 collector.create_subscription(JointState, 'controller/analysis', on_analysis,
                                               STATE_QOS, raw=True)
             collector.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics, 100)
@@ -284,7 +293,12 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
                 recorder = Recorder(context=context, **axis, parameter_overrides={
                     'output_dir': str(out_dir.parent), 'bag_name': out_dir.name,
                     'param_files': [str(effective)] + [str(p) for p in param_files],
-                    'record_from_reset': realtime, 'use_sim_time': not realtime})
+                    'record_from_reset': realtime, 'use_sim_time': not realtime,
+                    'topics': [t for t in DEFAULT_TOPICS
+                               if feed is None or t not in RING_TOPICS]})
+                if feed is not None:
+                    for topic, (msgtype, _, _) in RING_TOPICS.items():
+                        feed.feed(topic, recorder.add_fed_topic(topic, msgtype))
                 nodes.append(recorder)
                 executor.add_node(recorder)
                 # Controller and recorder both subscribe joint_states: the plant waits for both, so
@@ -340,7 +354,8 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
                 taps.attach(plant, controller_node)  # the live view beside: no DDS reader
             spinner = DirectSpinner(executor, hot_subscriptions(
                 nodes, ('joint_states', 'drive/command', 'controller/analysis', 'clock')),
-                nap_s=REALTIME_NAP_S if realtime else 0.0)
+                nap_s=REALTIME_NAP_S if realtime else 0.0,
+                pollers=[feed.poll] if feed is not None else [])
 
             def progress_now() -> int:
                 return plant.sim.step_index if plant is not None else len(stamps)
@@ -396,6 +411,8 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             fault, steps, counters = wind_down(
                 plant, controller_node, loop, spinner, recorder, stopped, stamps, diagnostics,
                 controller_diag, duration, plant_cfg.rate_hz)
+            if feed is not None:
+                feed.poll()   # what the processes wrote after the spinner's last round
             if recorder is not None:
                 recording = recorder.close()
     finally:
@@ -406,6 +423,8 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
         for node in nodes:
             node.destroy_node()
         release_context(context)
+        if feed is not None:
+            feed.close()
         shutil.rmtree(workdir, ignore_errors=True)
 
     # Keep samples 0..N-1 (the controller also answers the final state, which is not applied;

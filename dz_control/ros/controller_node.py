@@ -56,6 +56,7 @@ from dz_control.config import build_control_law, controller_config, controller_d
 from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_plant.errors import EXIT_FAULT, EXIT_OK, ParameterError, report_error
 from dz_plant.limits import check_magnitudes
+from dz_plant.record_ring import RecordRing, attach_ring, ring_writer
 from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.executable import handle_help, init_ros
 from dz_plant.ros.params import SchemaNode
@@ -151,6 +152,16 @@ class ControllerNode(SchemaNode):
         #: each analysis message's CDR bytes as they are published.
         self.command_tap: Callable[[bytes], None] | None = None
         self.analysis_tap: Callable[[bytes], None] | None = None
+        #: Realtime: the rings dz-run's recorder reads this process's commands and analysis
+        #: from (``record_ring_*``; dz_plant/record_ring.py), instead of DDS deliveries. They
+        #: are fed through the taps: a realtime controller has no live view in its process.
+        self._rings: list[RecordRing] = []
+        for param, tap in (('record_ring_command', 'command_tap'),
+                           ('record_ring_analysis', 'analysis_tap')):
+            if self.realtime and self._values[param]:
+                ring = attach_ring(self._values[param], param)
+                self._rings.append(ring)
+                setattr(self, tap, ring_writer(ring))
 
         self._cmd_pub = self.create_publisher(JointState, 'drive/command', STATE_QOS)
         self._analysis_pub = self.create_publisher(JointState, 'controller/analysis', STATE_QOS)
@@ -251,7 +262,10 @@ class ControllerNode(SchemaNode):
             self.internal_resets += 1
             self.get_logger().warning(f'non-finite control output at t = {ns * 1e-9:.4f} s: '
                                       f'controller state reset (#{self.internal_resets})')
-            self._cmd_pub.publish(self._cmd_layout.encode(ns, effort=(0.0,)))  # a safe answer
+            safe = self._cmd_layout.encode(ns, effort=(0.0,))  # a safe answer
+            self._cmd_pub.publish(safe)
+            if self.command_tap is not None:
+                self.command_tap(safe)
             return
         self._check_following_error(out[4], ns)
         # Raw CDR from templates (dz_plant.ros.cdr): a message object cost 8-30 us per publish.
@@ -270,6 +284,12 @@ class ControllerNode(SchemaNode):
             self.analysis_sink(data)
         if self.analysis_tap is not None:
             self.analysis_tap(data)
+
+    def destroy_node(self) -> None:
+        """Detach from the record rings (dz-run, which made them, removes them)."""
+        for ring in self._rings:
+            ring.close()
+        super().destroy_node()
 
     def _reject(self, why: str) -> None:
         self.rejected_states += 1

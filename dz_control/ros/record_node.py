@@ -168,6 +168,7 @@ class Recorder(SchemaNode):
         self.finals: set[str] = set()
         self.stats: dict[str, TopicStats] = {}
         self._subs: dict[str, Any] = {}
+        self._fed: set[str] = set()   # topics handed over by add_fed_topic, not subscribed
         self._pending: list[str] = []
         self._closed = False
         #: Absolute topic -> callable given each message's CDR bytes as it is written: the live
@@ -253,6 +254,43 @@ class Recorder(SchemaNode):
                          durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient
                                      else DurabilityPolicy.VOLATILE),
                          liveliness=LivelinessPolicy.AUTOMATIC)
+        stats = self._new_stats(topic, msgtype)
+        sub = self.create_subscription(
+            cls, topic, lambda data, info, s=stats: self._on_message(s, data, info), qos,
+            raw=True)
+        self._subs[topic] = sub
+        stats._sub = sub
+
+    def add_fed_topic(self, topic: str, msgtype: str) -> Callable[[int, int, bytes], None]:
+        """Record ``topic`` from messages handed over by the caller instead of a subscription
+        (a realtime run's rings, dz_plant/record_ring.py: no DDS delivery to this process).
+
+        Returns:
+            ``write(sequence, time_ns, data)``: writes one message with ``time_ns`` as its log
+            and publish time and ``sequence`` as its publisher sequence number (gaps in it are
+            counted as losses, as for a subscription).
+
+        Raises:
+            ParameterError: the topic is already subscribed, or ``msgtype`` is unknown.
+        """
+        full = self.resolve_topic_name(topic)
+        if full in self.stats:
+            raise ParameterError(f'{full} is already recorded from a subscription')
+        if msgtype not in typestore().fielddefs:
+            raise ParameterError(f'{msgtype!r} is not in the Jazzy typestore')
+        stats = self._new_stats(full, msgtype)
+        self._fed.add(full)
+
+        def write(seq: int, time_ns: int, data: bytes) -> None:
+            tap = self.taps.get(full)
+            if tap is not None:
+                tap(data)
+            self._write(stats, data, {'received_timestamp': time_ns,
+                                      'source_timestamp': time_ns,
+                                      'publication_sequence_number': seq})
+        return write
+
+    def _new_stats(self, topic: str, msgtype: str) -> TopicStats:
         fields = typestore().fielddefs[msgtype][1]
         stats = TopicStats(topic, msgtype)
         stats._stamped = bool(fields) and fields[0][1][1] in _STAMPED_FIRST
@@ -263,11 +301,7 @@ class Recorder(SchemaNode):
         if self._rate_hz > 0:
             stats._period_ns = round(1e9 / self._rate_hz)
         self.stats[topic] = stats
-        sub = self.create_subscription(
-            cls, topic, lambda data, info, s=stats: self._on_message(s, data, info), qos,
-            raw=True)
-        self._subs[topic] = sub
-        stats._sub = sub
+        return stats
 
     def _discover(self) -> None:
         if not self._pending:
@@ -385,7 +419,7 @@ class Recorder(SchemaNode):
 
     def saw_traffic(self) -> bool:
         """True when every periodic topic recorded has carried a message (kept or not)."""
-        periodic = [self.stats[t] for t in sorted(self._periodic & set(self._subs))]
+        periodic = [self.stats[t] for t in sorted(self._periodic & (set(self._subs) | self._fed))]
         return all(st.received or st.discarded for st in periodic)
 
     def all_matched(self, topics: Sequence[str] | None = None) -> bool:
@@ -393,7 +427,7 @@ class Recorder(SchemaNode):
 
         Default: the periodic topics that are recorded (the ones a lockstep run must not miss).
         """
-        counts = self.matched()
+        counts = {**self.matched(), **dict.fromkeys(self._fed, 1)}  # fed: nothing to match
         wanted = ([self.resolve_topic_name(t) for t in topics] if topics is not None
                   else sorted(self._periodic & set(self._subs)))
         return all(counts.get(t, 0) > 0 for t in wanted)

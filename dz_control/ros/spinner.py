@@ -27,7 +27,7 @@ node per step, is the middleware delivering each ``/clock`` to the node's reader
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from rclpy.executors import Executor
@@ -80,11 +80,14 @@ class DirectSpinner:
             beside a realtime loop), whose log time is the middleware's receive time, not the
             take's. Blocking woke dz-run at every message of a 2 kHz loop, and busy-polling
             held a whole CPU (see :data:`REALTIME_NAP_S`).
+        pollers: Called every round as the subscriptions are taken; each returns how many
+            messages it handed over (dz-run's record rings, :mod:`~dz_control.ros.ring_feed`).
     """
 
     def __init__(self, executor: Executor, subscriptions: list[Subscription],
                  housekeeping_s: float = 0.01, idle_after_s: float = 2e-3,
-                 nap_s: float = 0.0) -> None:
+                 nap_s: float = 0.0, pollers: Sequence[Callable[[], int]] = ()) -> None:
+        self.pollers = list(pollers)
         self.executor = executor
         self.subscriptions = subscriptions
         self.housekeeping_ns = int(housekeeping_s * 1e9)
@@ -112,6 +115,8 @@ class DirectSpinner:
 
     def _poll_once(self) -> int:
         n = 0
+        for poll in self.pollers:
+            n += poll()
         for sub in self.subscriptions:
             taken = take(sub)
             if taken is not None:

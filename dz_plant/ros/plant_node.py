@@ -77,6 +77,7 @@ from dz_plant.errors import (
     report_error,
 )
 from dz_plant.limits import check_magnitudes
+from dz_plant.record_ring import attach_ring
 from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.commander import NamedCommander, qualified_name
 from dz_plant.ros.executable import handle_help, init_ros, spin_until
@@ -151,6 +152,10 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         #: Called with each published state's ``(stamp ns, positions, velocities, efforts)``
         #: (fresh lists): the in-process live view's tap (``dz_control.ros.live.tap``).
         self.state_tap: Any = None
+        #: Realtime: each published state's bytes also go to dz-run's recorder through this
+        #: ring (``record_ring``; dz_plant/record_ring.py), instead of one more DDS delivery.
+        self.record_ring = (attach_ring(values['record_ring'], 'record_ring')
+                            if values['record_ring'] and not self.lockstep else None)
         self._voltage = 0.0
         self._waiting_since_ns = time.monotonic_ns()
         self._started = False
@@ -229,8 +234,8 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         # Wall clock (CLOCK_REALTIME), the clock of rmw's received_timestamp: a command's
         # latency is its arrival at this process (stamped by the DDS receive thread) minus
         # the state's publish time.
-        self._publish_wall_ns.put(step, time.time_ns() if not self.lockstep
-                                  else time.monotonic_ns())
+        wall = time.time_ns() if not self.lockstep else time.monotonic_ns()
+        self._publish_wall_ns.put(step, wall)
         if self._clock_pub is not None:
             clock = Clock()
             ns_to_stamp(stamp, clock.clock)
@@ -243,7 +248,10 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         else:
             # Raw CDR (dz_plant.ros.cdr): the round trip runs inside this call on the shared
             # CPU, and a message object doubled it (p50 about 131 against 65 us, measured).
-            self._state_pub.publish(self._state_layout.encode(stamp, position, velocity, effort))
+            data = self._state_layout.encode(stamp, position, velocity, effort)
+            self._state_pub.publish(data)
+            if self.record_ring is not None:
+                self.record_ring.write(data, wall)   # the bag's log time: the publish time
         if self.state_tap is not None:  # the live view beside (dz_control.ros.live.tap)
             self.state_tap(stamp, position, velocity, effort)
 
@@ -415,6 +423,8 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
             release_gil_handoff()
         if self._io is not None:
             self._io.destroy_node()
+        if self.record_ring is not None:
+            self.record_ring.close()
         super().destroy_node()
 
 
