@@ -172,6 +172,8 @@ def bench_realtime(duration_s: float = 30.0, repeats: int = 3,
     # Why a run did not hold (a quiet-host run that faulted left no trace of its message).
     out['faults'] = [r.get('fault') for r in runs]
     out['bag_consistent'] = [r.get('bag_consistent') for r in runs]
+    # With what the check subtracts, so that a run found inconsistent can be checked by hand.
+    out['bag_counts'] = [r.get('bag_counts') for r in runs]
     out['under_cpu_hog'] = [{k: r.get(k) for k in ('outcome', 'fault', 'on_time_ratio',
                                                    'tracking_rmse', 'bag_consistent',
                                                    'bag_counts', 'missed', 'torque_off_events')
