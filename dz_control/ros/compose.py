@@ -179,10 +179,8 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             controller_params['cpu'] = rt_cpu  # the plant's CPU, unless the user chose one
     # Realtime processes write the hot topics to rings this process reads (ring_feed.py):
     # dz-run is then no DDS reader of them, and the loop's CPU makes no delivery to it.
-    feed = RingFeed() if processes and realtime and use_rings(sections['run']) else None
-    if feed is not None:
-        plant_params.update(feed.parameters()['plant'])
-        controller_params.update(feed.parameters()['controller'])
+    rings = processes and realtime and use_rings(sections['run'])
+    feed: RingFeed | None = None   # made in the try below, which removes it in any case
     duration = sections['run']['duration_s']
     axis = axis_node_args(namespace)  # namespace= and the /clock remap, for every node
     context = Context()
@@ -220,6 +218,10 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
     workdir = Path(tempfile.mkdtemp(prefix='dz-run-'))
     fold: Callable[[], None] | None = None   # reads the analysis kept in one process
     try:
+        if rings:
+            feed = RingFeed()
+            plant_params.update(feed.parameters()['plant'])
+            controller_params.update(feed.parameters()['controller'])
         try:
             collector = Node('run_collector', context=context, **axis)
             # Another plant or controller on the domain (in this namespace): exit 2.

@@ -806,9 +806,11 @@ def test_realtime_plant_counts_duplicates_and_ignores_future_stamps(context, tmp
         plant.stop()
         probe.destroy()
         node.destroy_node()
-    # Every second copy is stale; a slow commander in this process adds a few answers older
-    # than max_command_age.
-    assert 0.9 * dups <= stale_dups <= dups + 50, (stale_dups, dups)
+    # Every second copy is stale; a slow commander in this process adds answers older than
+    # max_command_age: 103 and 227 more than the 2,001 duplicates on a host whose Python ran
+    # 40% slower than the day before (2026-12-17), where the bound was dups + 50. Counting
+    # every first copy stale too would give about 2x the duplicates: still caught.
+    assert 0.9 * dups <= stale_dups <= 1.25 * dups, (stale_dups, dups)
     # The future command is one more stale (answers older than max_command_age from a slow
     # commander in this process may add a few more).
     assert int(after['stale_commands']) >= stale_dups + 1, (after, stale_dups)

@@ -27,7 +27,7 @@ from dz_plant.errors import ParameterError
 from dz_plant.ros.plant_node import PlantNode
 from dz_plant.rt import LOOP_SWITCH_INTERVAL_S
 
-from .conftest import spin_until
+from .conftest import realtime_host_or_skip, spin_until
 
 PAPER = {'deadzone.m_p': 36.65, 'deadzone.b_p': 0.082, 'deadzone.m_n': 38.54,
          'deadzone.b_n': -0.063}
@@ -107,6 +107,12 @@ def test_lockstep_recovers_configured_deadzone(context, nodes, tmp_path, deadzon
 
 @pytest.mark.realtime
 def test_realtime_recovers_paper_deadzone(context, nodes, tmp_path):
+    # Its subject needs the loop to answer in time: the identify node answers from this
+    # process's executor, and when it falls more than max_command_age behind, the drive applies
+    # 0 V (its safety rule) in the middle of a step. On a host whose bare round trip is over
+    # 150 us at p50 (10M-iteration loop 1.0-1.2 s), answers came 4.5-21 ms apart at the median
+    # and up to 60-290 ms late, and 3 of 3 sweeps were refused (2026-12-17, 07:40 UTC).
+    realtime_host_or_skip()
     # The identification node answers from this process (GIL shared with the tick): allow its
     # late answers as fresh for the 20 ms settle (a step holds one voltage, so a late answer
     # costs nothing); with the default 2 ms they were stale, 0 V, and 38 of 121 points outliers.

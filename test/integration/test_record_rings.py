@@ -45,12 +45,19 @@ def test_realtime_bag_holds_every_published_message_once(tmp_path, rings):
     s, rt = result.summary, result.summary['realtime']
     got = _recorded(out)
     states = [header_stamp_ns(m.data) for m in got['/joint_states']]
-    # From sample 0 (the reset) to N, but the periods stepped unpublished after a stall.
-    assert states[0] == 0 and len(states) == s['steps'] + 1 - rt['overruns'], rt
-    assert np.all(np.diff(states) > 0)
-    assert abs(len(got['/drive/command']) + rt['skipped_states'] - (s['steps'] + 1)) <= 1
-    # The summary's metrics came from the same analysis stream the bag holds.
+    commands = [header_stamp_ns(m.data) for m in got['/drive/command']]
     analysis = [header_stamp_ns(m.data) for m in got['/controller/analysis']]
+    # From sample 0 (the reset) on, each state once, on the 2 kHz grid (the periods a stall
+    # stepped over are not published, so a gap is a whole number of periods).
+    assert states[0] == 0 and np.all(np.diff(states) > 0)
+    assert np.all(np.diff(states) % 500_000 == 0)
+    assert len(states) <= s['steps'] + 1
+    # Every command answers a recorded state, once; each has its analysis message, and the
+    # summary's metrics came from that same stream. (That commands and skipped states add up
+    # to the steps is the loop's health, judged where the host can run it:
+    # test_realtime_loop.py; this run is unplaced and may hardly hold.)
+    assert set(commands) <= set(states) and np.all(np.diff(commands) > 0)
+    assert len(analysis) == len(commands) and rt['ticks'] == s['steps']
     assert s['samples'] <= len(analysis) <= s['samples'] + 1
     meta = yaml.safe_load((out / 'metadata.yaml').read_text())
     custom = meta['rosbag2_bagfile_information']['custom_data']
