@@ -12,7 +12,7 @@ record``, a live view) gets them through DDS as before, and pays its own deliver
 
 The block: a 64-byte header (magic, version, capacity, slot size, then the count of messages
 ever written) and ``capacity`` slots, each ``(sequence u64, time ns u64, length u32, pad u32,
-bytes[slot_bytes])``. Message ``i`` goes to slot ``i % capacity`` with sequence ``i + 1``
+bytes[slot_bytes rounded up to 8])``. Message ``i`` goes to slot ``i % capacity`` with sequence ``i + 1``
 (written last), then the count becomes ``i + 1``. The reader takes messages from where it left
 off up to the count, and checks each slot's sequence before and after copying it: a slot the
 writer lapped meanwhile is counted lost, never returned torn. A reader further behind than the
@@ -22,6 +22,15 @@ Memory order: the writer's stores must become visible in program order (the data
 sequence, then the count). x86-64 guarantees it (TSO), and CPython adds no reordering of its
 own; weakly ordered CPUs (aarch64) do not, so :func:`rings_supported` is false there and
 dz-run records through DDS as before.
+
+Atomic words: the count and each slot's sequence are 8-byte aligned and stored and loaded
+through a ``memoryview`` of format ``'Q'`` (CPython's ``memcpy`` of 8 bytes: one aligned move,
+atomic on x86-64). ``struct``'s ``'<Q'`` packs byte by byte, low byte first, so a reader on
+the other CPU could see a count between two values (0x1FF -> 0x2FF or 0x100): version 1 did,
+read its position backwards and handed over thousands of messages again (a writer process at
+full speed against a reader: 7,955 and 8,145 duplicates in 2 of 3 runs of 300,000; the
+ring-fed bags of session 11 with twice the commands). The reader also never moves back, even
+if it read a smaller count.
 """
 from __future__ import annotations
 
@@ -41,13 +50,18 @@ DEFAULT_CAPACITY = 8192
 #: Largest message a slot holds (bytes): a JointState of a dozen names is about 400.
 DEFAULT_SLOT_BYTES = 1024
 _MAGIC = 0x445A5247           # 'DZRG'
-_VERSION = 1
+_VERSION = 2                  # 2: aligned slots, the count and sequences as atomic words
 _HEADER = 64
 _HEAD = struct.Struct('<IIII')          # magic, version, capacity, slot bytes
 _COUNT_AT = 16
-_U64 = struct.Struct('<Q')
-_SLOT_HEAD = struct.Struct('<QQI4x')    # sequence, time ns, length
-_SLOT_HEAD_BYTES = _SLOT_HEAD.size      # 24
+_COUNT_WORD = _COUNT_AT // 8
+_TIME_LEN = struct.Struct('<QI4x')      # after the slot's sequence word: time ns, length
+_SLOT_HEAD_BYTES = 8 + _TIME_LEN.size   # 24
+
+
+def _stride(slot_bytes: int) -> int:
+    """Bytes per slot: the head and the data rounded up to 8, so every sequence is aligned."""
+    return _SLOT_HEAD_BYTES + (slot_bytes + 7) // 8 * 8
 
 
 class RingError(ValueError):
@@ -107,11 +121,14 @@ class RecordRing:
                             f'{_VERSION})')
         self.capacity = capacity
         self.slot_bytes = slot_bytes
-        self._stride = _SLOT_HEAD_BYTES + slot_bytes
-        if len(buf) < _HEADER + capacity * self._stride:
+        self._stride = _stride(slot_bytes)
+        size = _HEADER + capacity * self._stride
+        if len(buf) < size:
             raise RingError(f'shared block {shm.name!r} is shorter than its ring')
         self._buf = buf
-        self._written = _U64.unpack_from(buf, _COUNT_AT)[0]   # the writer's count
+        self._bytes = buf[:size]
+        self._words = self._bytes.cast('Q')   # the atomic words (see the module docstring)
+        self._written = self._words[_COUNT_WORD]              # the writer's count
         self._read = self._written                           # a reader starts at "now"
         self.lost = 0
         self.too_big = 0
@@ -123,7 +140,7 @@ class RecordRing:
         if capacity < 1 or slot_bytes < 1:
             raise RingError(f'a ring needs capacity >= 1 and slot_bytes >= 1, got {capacity}, '
                             f'{slot_bytes}')
-        size = _HEADER + capacity * (_SLOT_HEAD_BYTES + slot_bytes)
+        size = _HEADER + capacity * _stride(slot_bytes)
         shm = shared_memory.SharedMemory(create=True, size=size)
         shm.buf[:_HEADER] = bytes(_HEADER)
         _HEAD.pack_into(shm.buf, 0, _MAGIC, _VERSION, capacity, slot_bytes)
@@ -160,28 +177,30 @@ class RecordRing:
             self.too_big += 1
             return
         i = self._written
-        buf = self._buf
+        buf, words = self._buf, self._words
         off = _HEADER + (i % self.capacity) * self._stride
-        _U64.pack_into(buf, off, 0)                       # being written: no sequence
+        word = off >> 3
+        words[word] = 0                                   # being written: no sequence
         start = off + _SLOT_HEAD_BYTES
         buf[start:start + n] = data
-        _SLOT_HEAD.pack_into(buf, off, i + 1, time_ns, n)  # complete
+        _TIME_LEN.pack_into(buf, off + 8, time_ns, n)
+        words[word] = i + 1                               # complete
         self._written = i + 1
-        _U64.pack_into(buf, _COUNT_AT, i + 1)
+        words[_COUNT_WORD] = i + 1
 
     # -- the reader ---------------------------------------------------------------------------
     @property
     def written(self) -> int:
         """Messages ever written to the ring (the writer's count)."""
-        return _U64.unpack_from(self._buf, _COUNT_AT)[0]
+        return self._words[_COUNT_WORD]
 
     def read(self, most: int = 0) -> list[tuple[int, int, bytes]]:
         """The messages written since the last read, oldest first, at most ``most`` (0: all),
         as ``(sequence, time_ns, bytes)``; sequences count from 1 and are gapless but for
         :attr:`lost` messages. One reader per ring."""
-        buf = self._buf
+        buf, words = self._buf, self._words
         cap = self.capacity
-        head = self.written
+        head = max(words[_COUNT_WORD], self._read)   # a count never goes back: neither do we
         if head - self._read > cap:
             self.lost += head - self._read - cap
             self._read = head - cap
@@ -190,13 +209,14 @@ class RecordRing:
         stride = self._stride
         for i in range(self._read, end):
             off = _HEADER + (i % cap) * stride
-            seq, t, n = _SLOT_HEAD.unpack_from(buf, off)
+            seq = words[off >> 3]
+            t, n = _TIME_LEN.unpack_from(buf, off + 8)
             if seq != i + 1 or n > self.slot_bytes:
                 self.lost += 1          # lapped (or being rewritten) before we got to it
                 continue
             start = off + _SLOT_HEAD_BYTES
             data = bytes(buf[start:start + n])
-            if _U64.unpack_from(buf, off)[0] != seq:
+            if words[off >> 3] != seq:
                 self.lost += 1          # lapped while we copied it
                 continue
             out.append((seq, t, data))
@@ -207,7 +227,10 @@ class RecordRing:
         """Detach; the owner also removes the block. Idempotent."""
         if self._buf is None:
             return
-        self._buf = None  # type: ignore[assignment] - the memoryview must go before the block
+        # The memoryviews must go before the block (an exported buffer keeps it open).
+        self._words.release()
+        self._bytes.release()
+        self._buf = None  # type: ignore[assignment]
         self._shm.close()
         if self._owner:
             try:

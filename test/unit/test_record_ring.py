@@ -58,7 +58,7 @@ def test_a_slot_being_rewritten_is_lost_not_torn(ring):
     # The writer is lapping slot 0 (message 8) and has not counted it yet: the slot's sequence
     # is no longer message 0's, so the reader skips it, counted, and returns the others whole.
     from dz_plant import record_ring
-    record_ring._U64.pack_into(ring._buf, record_ring._HEADER, 0)   # mid-write: no sequence
+    ring._words[record_ring._HEADER // 8] = 0                        # mid-write: no sequence
     got = ring.read()
     assert [s for s, _, _ in got] == list(range(2, 9))
     assert all(d == b'old' for _, _, d in got)
@@ -100,3 +100,49 @@ def test_another_process_writes_and_this_one_reads_every_message(ring):
     # The owner removed the block: nobody can attach it any more.
     with pytest.raises(RingError):
         RecordRing.attach(big.name)
+
+
+def test_a_count_read_smaller_never_moves_the_reader_back(ring):
+    # A count can only grow; a smaller one read (a torn word, as struct's byte-wise '<Q' gave
+    # ring version 1) must not send the reader back over what it already handed over.
+    from dz_plant import record_ring
+    for i in range(5):
+        ring.write(b'm', i)
+    assert len(ring.read()) == 5
+    ring._words[record_ring._COUNT_WORD] = 1
+    assert ring.read() == []
+    ring._words[record_ring._COUNT_WORD] = 5
+    assert ring.read() == []                          # nothing again
+    ring.write(b'n', 5)
+    assert ring.read() == [(6, 5, b'n')]
+
+
+def test_a_reader_beside_a_writer_at_full_speed_gets_each_message_at_most_once(ring):
+    # Both at once, on two CPUs: every message read is whole and in order, none twice, and
+    # read + lost = written. Ring version 1 (struct's byte-wise count) handed ~8,000 messages
+    # over twice in 2 of 3 such runs.
+    total = 300_000
+    big = RecordRing.create(capacity=8192, slot_bytes=16)
+    try:
+        code = textwrap.dedent(f'''
+            from dz_plant.record_ring import RecordRing
+            w = RecordRing.attach({big.name!r})
+            for i in range({total}):
+                w.write(i.to_bytes(8, 'little'), i)
+            w.close()
+        ''')
+        writer = subprocess.Popen([sys.executable, '-c', code])
+        seqs: list[int] = []
+        whole = True
+        while True:
+            finished = writer.poll() is not None
+            for seq, t, data in big.read():
+                seqs.append(seq)
+                whole = whole and int.from_bytes(data, 'little') == seq - 1 == t
+            if finished:
+                break
+        assert writer.returncode == 0 and big.written == total
+        assert whole and all(b > a for a, b in zip(seqs, seqs[1:]))
+        assert len(seqs) + big.lost == total
+    finally:
+        big.close()
