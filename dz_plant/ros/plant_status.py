@@ -58,29 +58,43 @@ class PlantStatus:
         def num(x: float) -> float | None:
             return None if math.isnan(x) else round(x, 3)
 
-        ticks = stats.ticks
+        # The counters under the loop's lock, as the tick counts them: read bare, a tick ran
+        # between the reads (the GIL switch interval is 20 us while the loop runs) and the
+        # figures said 3,721 missed of 3,719 ticks (test_realtime_loop.py, stale commands).
+        with self._lock:
+            ticks = stats.ticks
+            counts = {
+                'step': self.sim.step_index, 'sim_time_s': round(self.sim.t, 6), 'ticks': ticks,
+                'on_time_ratio': (1.0 - self.missed_commands / ticks) if ticks else None,
+                'late_ticks': self.late_ticks, 'missed_commands': self.missed_commands,
+                'rejected_commands': self.gate.rejected, 'stale_commands': self.gate.stale,
+                'foreign_commands': self.gate.foreign,
+                'unverified_commands': self.gate.unverified,
+                'overruns': self.overruns, 'torque_off_events': self.watchdog.events,
+                'watchdog': 'torque_off' if self.watchdog.torque_off else 'ok',
+                'fault': self.fault, 'rotor_locked': self.sim.locked, 'resets': self.resets,
+            }
         return {
-            'clock_mode': self.config.clock_mode, 'step': self.sim.step_index,
-            'sim_time_s': round(self.sim.t, 6), 'rate_hz': num(stats.rate_hz()), 'ticks': ticks,
-            'on_time_ratio': (1.0 - self.missed_commands / ticks) if ticks else None,
+            'clock_mode': self.config.clock_mode, 'step': counts['step'],
+            'sim_time_s': counts['sim_time_s'], 'rate_hz': num(stats.rate_hz()),
+            'ticks': ticks, 'on_time_ratio': counts['on_time_ratio'],
             'jitter_p50_us': num(jit[0]), 'jitter_p99_us': num(jit[1]),
             'jitter_max_us': num(jit[2]), 'latency_p50_us': num(lat[0]),
             'latency_p99_us': num(lat[1]),
             'latency_capped': stats.latency.capped(lat[1]),
-            'late_ticks': self.late_ticks, 'missed_commands': self.missed_commands,
-            'rejected_commands': self.gate.rejected, 'stale_commands': self.gate.stale,
-            'foreign_commands': self.gate.foreign,
-            'unverified_commands': self.gate.unverified,
+            **{k: counts[k] for k in ('late_ticks', 'missed_commands', 'rejected_commands',
+                                      'stale_commands', 'foreign_commands',
+                                      'unverified_commands')},
             'commander': None if self.commander is None else self.commander.commander,
             'command_owner': None if self.gate.owner is None else self.gate.owner.hex(),
-            'overruns': self.overruns, 'torque_off_events': self.watchdog.events,
-            'watchdog': 'torque_off' if self.watchdog.torque_off else 'ok',
-            'fault': self.fault, 'rotor_locked': self.sim.locked, 'resets': self.resets,
+            **{k: counts[k] for k in ('overruns', 'torque_off_events', 'watchdog', 'fault',
+                                      'rotor_locked', 'resets')},
             'placement': None if self.placement is None else ('; '.join(self.placement) or 'ok'),
         }
 
     def _publish_diagnostics(self, final: bool = False) -> None:
-        window = self._window.roll() if not final else (None, None)
+        with self._lock:   # the tick updates the window under it
+            window = self._window.roll() if not final else (None, None)
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: servo drive'
         status.hardware_id = f'{self.get_namespace().rstrip("/")}/{self.get_name()}:{self.sim.model.name}'
@@ -103,6 +117,7 @@ class PlantStatus:
 
     def counters(self) -> dict[str, int]:
         """Counts for summaries: rejected, stale (wrong step), late ticks, missed commands."""
-        return {'rejected': self.gate.rejected, 'stale': self.gate.stale, 'late': self.late_ticks,
-                'foreign': self.gate.foreign,
-                'missed': self.missed_commands, 'overruns': self.overruns}
+        with self._lock:
+            return {'rejected': self.gate.rejected, 'stale': self.gate.stale,
+                    'late': self.late_ticks, 'foreign': self.gate.foreign,
+                    'missed': self.missed_commands, 'overruns': self.overruns}
