@@ -29,15 +29,12 @@ Consumer = Callable[[int, int, bytes], None]
 
 def use_rings(run: Mapping[str, Any]) -> bool:
     """Whether a realtime run takes its hot topics from rings: ``run.record_rings`` (default
-    false: through DDS, as any other recorder; true: rings), on a CPU that supports them.
-
-    Off by default until a defect is found: with a plant SIGKILLed mid-run, the ring-fed bag
-    held 17,047 commands for 9,813 distinct stamps (test_faults.py, plant killed; session 11).
+    true; false: through DDS, as any other recorder), on a CPU that supports them.
 
     Raises:
         ParameterError: ``record_rings`` is not a boolean.
     """
-    wanted = run.get('record_rings', False)
+    wanted = run.get('record_rings', True)
     if not isinstance(wanted, bool):
         raise ParameterError(f'run.record_rings must be true or false, got {wanted!r}')
     return wanted and rings_supported()
