@@ -31,6 +31,7 @@
     spin_margin_us: 20.0         # sleep to 20 us before each deadline, then spin (us of CPU)
     keep_awake: true             # hold /dev/cpu_dma_latency at 0: the CPU polls, never idles
     record_ring: ''               # realtime: dz-run's ring of the states (it sets it)
+    loop_link: ''                 # realtime: dz-run's pipes to the controller (it sets them)
     commander: ''                # the drive/command node that may own the drive ('' = first
                                  # come; dz-run names its controller, a manual setup sets
                                  # controller): dz_plant/ros/commander.py
@@ -94,6 +95,7 @@
     dds_priority: 90             # realtime executable: every other thread of the controller
     record_ring_command: ''       # realtime: dz-run's ring of the commands (it sets it)
     record_ring_analysis: ''      # realtime: dz-run's ring of controller/analysis
+    loop_link: ''                 # realtime: dz-run's pipes to the plant (it sets them)
     cpu: -1                      # realtime executable: the plant's CPU (-2 = no pinning)
     # Dead-zone estimates of the inverse: exact, as the paper assumes ("defined as in (2)").
     deadzone.m_p: 5.0            # N/V

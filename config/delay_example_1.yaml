@@ -26,6 +26,7 @@
     spin_margin_us: 20.0         # sleep to 20 us before each deadline, then spin (us of CPU)
     keep_awake: true             # hold /dev/cpu_dma_latency at 0: the CPU polls, never idles
     record_ring: ''               # realtime: dz-run's ring of the states (it sets it)
+    loop_link: ''                 # realtime: dz-run's pipes to the controller (it sets them)
     commander: ''                # the drive/command node that may own the drive ('' = first
                                  # come; dz-run names its controller, a manual setup sets
                                  # controller): dz_plant/ros/commander.py
@@ -80,6 +81,7 @@
     dds_priority: 90             # realtime executable: every other thread of the controller
     record_ring_command: ''       # realtime: dz-run's ring of the commands (it sets it)
     record_ring_analysis: ''      # realtime: dz-run's ring of controller/analysis
+    loop_link: ''                 # realtime: dz-run's pipes to the plant (it sets them)
     cpu: -1                      # realtime executable: the plant's CPU (-2 = no pinning)
     deadzone.m_p: 1.0            # m_min (m_r = m_l = 1, constant)
     deadzone.b_p: 0.5            # b_r_max = sup(0.4 + 0.1 sin t), the paper's bar b_r = 0.5

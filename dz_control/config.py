@@ -106,6 +106,8 @@ def _spec_table(controller: str, cls: type[Controller]) -> dict[str, ParamSpec]:
             '', 'realtime: the shared-memory ring (dz_plant/record_ring.py) each published '
             "command is also written to, for dz-run's recorder; '' = none (dz-run sets it) "
             '[unitless]'),
+        'loop_link': ParamSpec(
+            '', 'realtime: the two inherited pipe ends "READ_FD,WRITE_FD" of the private link to the plant (dz_plant/loop_link.py): states come in and commands go out over it, and joint_states is not subscribed; '' = DDS (dz-run sets it) [unitless]'),
         'record_ring_analysis': ParamSpec(
             '', 'realtime: the ring each controller/analysis message is also written to, '
             "for dz-run's recorder and summary; '' = none (dz-run sets it) [unitless]"),

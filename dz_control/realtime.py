@@ -33,7 +33,7 @@ REALTIME_KEYS = ('on_time_ratio', 'latency_p50_us', 'latency_p99_us', 'jitter_p5
                  'jitter_p99_us', 'jitter_max_us',
                  'rate_hz', 'ticks', 'missed', 'stale', 'rejected', 'foreign_commands',
                  'skipped_states', 'foreign_states', 'torque_off_events', 'late_ticks',
-                 'overruns', 'cpu_percent', 'cpu_saturated', 'placement')
+                 'overruns', 'cpu_percent', 'cpu_saturated', 'placement', 'transport')
 
 _PLANT_KEYS = {'on_time_ratio': 'on_time_ratio', 'latency_p50_us': 'latency_p50_us',
                'latency_p99_us': 'latency_p99_us', 'jitter_p50_us': 'jitter_p50_us',
@@ -92,6 +92,12 @@ def realtime_summary(plant: Mapping[str, str], controller: Mapping[str, str],
                           for k, v in cpu_percent.items()}
     out['placement'] = {'plant': plant.get('placement'),
                         'controller': controller.get('placement')}
+    # How states and commands went between plant and controller: 'link' (dz-run's pipes,
+    # dz_plant/loop_link.py) or 'dds'.
+    out['transport'] = plant.get('transport')
+    if out['transport'] is None:
+        reasons['transport'] = ('the plant sent no final diagnostics' if not plant
+                                else 'the plant reported no transport')
     out['cpu_saturated'] = _saturated(out['cpu_percent'], out['placement'])
     if out['cpu_saturated'] is None:
         reasons['cpu_saturated'] = ('plant and controller do not share one CPU (placement '

@@ -93,7 +93,7 @@ def scenario_path(name_or_path: str | os.PathLike[str]) -> Path:
 #: The node sections a scenario file may hold.
 SECTIONS = ('plant', 'controller', 'identify', 'run')
 #: The parameters of the ``run:`` section.
-RUN_KEYS = ('duration_s', 'min_on_time_ratio', 'record_rings')
+RUN_KEYS = ('duration_s', 'loop_link', 'min_on_time_ratio', 'record_rings')
 
 
 def _known_keys(node: str) -> tuple[str, ...] | None:

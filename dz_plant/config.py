@@ -115,6 +115,8 @@ def _top_level_specs() -> dict[str, ParamSpec]:
             '', 'realtime: the shared-memory ring (dz_plant/record_ring.py) each published '
             "state is also written to, for dz-run's recorder; '' = none (dz-run sets it) "
             '[unitless]'),
+        'loop_link': ParamSpec(
+            '', 'realtime: the two inherited pipe ends "READ_FD,WRITE_FD" of the private link to the controller (dz_plant/loop_link.py): states go out and commands come in over it, and no DDS command is read; '' = DDS (dz-run sets it) [unitless]'),
         'realtime_priority': ParamSpec(
             80, 'realtime executable: SCHED_FIFO priority of the tick thread, below the DDS '
             'threads (dds_priority) and the controller (0 = normal scheduling for every '

@@ -44,6 +44,7 @@ from dz_control.ros.processes import (
     rss_now,
     run_wall_s,
     stop_processes,
+    use_loop_link,
     write_params_file,
 )
 from dz_control.ros.record_node import DEFAULT_TOPICS, Recorder
@@ -180,6 +181,9 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
     # Realtime processes write the hot topics to rings this process reads (ring_feed.py):
     # dz-run is then no DDS reader of them, and the loop's CPU makes no delivery to it.
     rings = processes and realtime and use_rings(sections['run'])
+    # Realtime plant and controller hand states and commands over private pipes (one wake-up
+    # each way; dz_plant/loop_link.py), and publish them on DDS for everyone else.
+    link = bool(processes and realtime and use_loop_link(sections['run']))
     feed: RingFeed | None = None   # made in the try below, which removes it in any case
     duration = sections['run']['duration_s']
     axis = axis_node_args(namespace)  # namespace= and the /clock remap, for every node
@@ -308,7 +312,8 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
                 plant_params['min_subscribers'] = 2
             if processes:
                 loop = ProcessLoop({**sections, 'plant': plant_params,
-                                     'controller': controller_params}, workdir, namespace)
+                                     'controller': controller_params}, workdir, namespace,
+                                   link=link)
             else:
                 controller_node = ControllerNode(
                     **axis, parameter_overrides=controller_params, context=context)

@@ -56,6 +56,7 @@ from dz_control.config import build_control_law, controller_config, controller_d
 from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_plant.errors import EXIT_FAULT, EXIT_OK, ParameterError, report_error
 from dz_plant.limits import check_magnitudes
+from dz_plant.loop_link import LoopLink
 from dz_plant.record_ring import RecordRing, attach_ring, ring_writer
 from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.executable import handle_help, init_ros
@@ -171,8 +172,15 @@ class ControllerNode(SchemaNode):
         self.foreign_states = 0   # states of another joint_states publisher, not answered
         self._plant_gid: bytes | None = None
         self._foreign_seen = 0
-        create_gid_subscription(self, JointState, 'joint_states', self._on_state,
-                                REALTIME_QOS if self.realtime else STATE_QOS)
+        #: Realtime: the private pipes to the plant (``loop_link``; dz_plant/loop_link.py):
+        #: states come in over them (:meth:`take_linked_states`) and commands go out over them
+        #: as well as on DDS; joint_states is then not subscribed (no DDS delivery to this
+        #: process on the loop's CPU).
+        self.link = (LoopLink.from_parameter(str(self._values['loop_link']))
+                     if self.realtime else None)
+        if self.link is None:
+            create_gid_subscription(self, JointState, 'joint_states', self._on_state,
+                                    REALTIME_QOS if self.realtime else STATE_QOS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(1.0, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._state_layout: JointStateLayout | None = None
@@ -262,17 +270,12 @@ class ControllerNode(SchemaNode):
             self.internal_resets += 1
             self.get_logger().warning(f'non-finite control output at t = {ns * 1e-9:.4f} s: '
                                       f'controller state reset (#{self.internal_resets})')
-            safe = self._cmd_layout.encode(ns, effort=(0.0,))  # a safe answer
-            self._cmd_pub.publish(safe)
-            if self.command_tap is not None:
-                self.command_tap(safe)
+            self._send_command(self._cmd_layout.encode(ns, effort=(0.0,)))  # a safe answer
             return
         self._check_following_error(out[4], ns)
         # Raw CDR from templates (dz_plant.ros.cdr): a message object cost 8-30 us per publish.
-        command = self._cmd_layout.encode(ns, effort=out[:1] if self.fault is None else (0.0,))
-        self._cmd_pub.publish(command)
-        if self.command_tap is not None:
-            self.command_tap(command)
+        self._send_command(
+            self._cmd_layout.encode(ns, effort=out[:1] if self.fault is None else (0.0,)))
         self.answered += 1
         if self._analysis_layout is None:
             names = analysis_names(dict.fromkeys(self.law.signals_names))
@@ -285,10 +288,30 @@ class ControllerNode(SchemaNode):
         if self.analysis_tap is not None:
             self.analysis_tap(data)
 
+    def _send_command(self, command: bytes) -> None:
+        """A command's raw CDR to the plant: over the link first (the plant waits for it),
+        then on DDS for everyone else, then to the tap."""
+        if self.link is not None:
+            self.link.send(command)
+        self._cmd_pub.publish(command)
+        if self.command_tap is not None:
+            self.command_tap(command)
+
+    def take_linked_states(self) -> int:
+        """Realtime on the link: compute on the newest state that came over it (the older
+        ones are skipped, counted from their stamps as on DDS); returns how many came."""
+        states = self.link.receive() if self.link is not None else []
+        if states:
+            self._on_state(states[-1], {'publisher_gid': None})
+        return len(states)
+
     def destroy_node(self) -> None:
-        """Detach from the record rings (dz-run, which made them, removes them)."""
+        """Detach from the record rings (dz-run, which made them, removes them) and close the
+        link."""
         for ring in self._rings:
             ring.close()
+        if self.link is not None:
+            self.link.close()
         super().destroy_node()
 
     def _reject(self, why: str) -> None:
@@ -477,7 +500,9 @@ def main(args: list[str] | None = None) -> int:
     # Lockstep: every 10 ms.
     spinner = DirectSpinner(executor, hot_subscriptions([node], ('joint_states',)),
                             housekeeping_s=0.25 if node.realtime else 0.01,
-                            idle_after_s=idle_after)
+                            idle_after_s=idle_after,
+                            pollers=[node.take_linked_states] if node.link is not None else [],
+                            wait=node.link.wait if node.link is not None else None)
     stopped = EXIT_OK
     try:
         spinner.spin_until(lambda: not rclpy.ok(), place, check_every_s=0.05)

@@ -12,7 +12,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -25,10 +25,11 @@ from dz_control.procfs import cpu_seconds, rss_mb
 from dz_control.realtime import SATURATED_CPU_PERCENT, loop_cpu_percent
 from dz_control.ros.record_node import Recorder
 from dz_control.ros.spinner import DirectSpinner
-from dz_plant.errors import EXIT_FAULT, DriveFault
+from dz_plant.errors import EXIT_FAULT, DriveFault, ParameterError
+from dz_plant.loop_link import link_pipes
 
 __all__ = ['ProcessLoop', 'cpu_now', 'int_or', 'reset_when_streaming', 'rss_now', 'run_wall_s',
-           'stop_processes', 'write_params_file']
+           'stop_processes', 'use_loop_link', 'write_params_file']
 
 
 def write_params_file(path: Path, sections: dict[str, dict[str, Any]],
@@ -65,8 +66,18 @@ class ProcessLoop:
     """
 
     def __init__(self, sections: dict[str, dict[str, Any]], workdir: Path,
-                 namespace: str = '') -> None:
+                 namespace: str = '', link: bool = False) -> None:
         self._params = workdir / 'run_params.yaml'
+        # The loop link (dz_plant/loop_link.py): each process inherits its two pipe ends,
+        # named in its parameters; this process closes its copies once each has started.
+        self._fds: dict[str, tuple[int, ...]] = {'plant': (), 'controller': ()}
+        if link:
+            plant_fds, controller_fds = link_pipes()
+            self._fds = {'plant': plant_fds, 'controller': controller_fds}
+            sections = {**sections,
+                        'plant': {**sections['plant'], 'loop_link': '%d,%d' % plant_fds},
+                        'controller': {**sections['controller'],
+                                       'loop_link': '%d,%d' % controller_fds}}
         write_params_file(self._params, sections, namespace)
         ns = namespace.strip('/')
         # In the axis's namespace, with its clock (dz_control.ros.axes).
@@ -76,10 +87,21 @@ class ProcessLoop:
         self._start('controller', 'dz_control.ros.controller_node')
 
     def _start(self, name: str, module: str) -> None:
-        self.procs[name] = subprocess.Popen(
-            [sys.executable, '-m', module, '--ros-args', *self._axis_args,
-             '--params-file', str(self._params)],
-            stdout=self._logs[name], stderr=subprocess.STDOUT)
+        try:
+            self.procs[name] = subprocess.Popen(
+                [sys.executable, '-m', module, '--ros-args', *self._axis_args,
+                 '--params-file', str(self._params)],
+                stdout=self._logs[name], stderr=subprocess.STDOUT, pass_fds=self._fds[name])
+        finally:
+            self._close_fds(name)
+
+    def _close_fds(self, name: str) -> None:
+        for fd in self._fds[name]:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self._fds[name] = ()
 
     def start_plant(self, node: Node, spin: Callable[[Callable[[], bool]], None],
                     timeout_s: float) -> None:
@@ -109,9 +131,24 @@ class ProcessLoop:
         return ' | '.join(f.read().strip().splitlines()[-lines:])
 
     def close(self) -> None:
+        for name in self._fds:
+            self._close_fds(name)   # the plant's ends, when it never started
         stop_processes(self.procs.values(), timeout_s=5.0)
         for f in self._logs.values():
             f.close()
+
+
+def use_loop_link(run: Mapping[str, Any]) -> bool:
+    """Whether a realtime run's plant and controller talk over the loop link
+    (dz_plant/loop_link.py): ``run.loop_link``, default true; false: through DDS.
+
+    Raises:
+        ParameterError: ``loop_link`` is not a boolean.
+    """
+    wanted = run.get('loop_link', True)
+    if not isinstance(wanted, bool):
+        raise ParameterError(f'run.loop_link must be true or false, got {wanted!r}')
+    return wanted
 
 
 def int_or(text: str | None, default: int) -> int:

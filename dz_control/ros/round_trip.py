@@ -1,6 +1,7 @@
 """Platform baseline of the realtime loop's own mechanism: a 2 kHz raw-CDR round trip between
-two rclpy processes on one CPU, placed as the plant and the controller are, with no physics,
-no control law, no recorder and no analysis topic.
+two processes on one CPU, placed as the plant and the controller are, with no physics, no
+control law, no recorder and no analysis topic; through rclpy (``transport='dds'``) or over
+the loop link's pipes (``'link'``, dz_plant/loop_link.py, dz-run's realtime default).
 
 dz-bench's sleep-loop baseline says whether the host wakes a thread on time. This one says
 what the host gives the loop's transport: where this bare round trip is slow or late at 2 kHz,
@@ -17,6 +18,7 @@ the placement it runs unplaced and says so in ``placement``.
 from __future__ import annotations
 
 import json
+import os
 import struct
 import subprocess
 import sys
@@ -74,37 +76,88 @@ def _node(name: str) -> tuple[Any, Any, Any, Any, Any]:
     return rclpy, context, node, JointState, REALTIME_QOS
 
 
-def _echo(seconds: float) -> int:
-    """The child: answer each ping with the same bytes, for ``seconds`` after the first."""
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+class _DdsPort:
+    """One side of the DDS round trip: publish to ``out_topic``, take raw from ``in_topic``."""
 
-    from dz_plant.ros.take import take, wait_for_data
+    def __init__(self, name: str, out_topic: str, in_topic: str) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        self._rclpy, self.context, self.node, msg_type, qos = _node(name)
+        self.pub = self.node.create_publisher(msg_type, out_topic, qos)
+        self.sub = self.node.create_subscription(msg_type, in_topic, lambda _m: None, qos,
+                                                 raw=True)
+        self._waitset = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
+
+    def send(self, data: bytes) -> None:
+        self.pub.publish(data)
+
+    def take(self) -> bytes | None:
+        from dz_plant.ros.take import take
+        taken = take(self.sub)
+        return None if taken is None else taken[0]
+
+    def wait(self, timeout_ns: int) -> None:
+        from dz_plant.ros.take import wait_for_data
+        wait_for_data(self.context, self._waitset, (self.sub,), timeout_ns)
+
+    def matched(self) -> bool:
+        return self.pub.get_subscription_count() >= 1 and self.sub.get_publisher_count() >= 1
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+class _LinkPort:
+    """One side of the round trip over the loop link's pipes (dz_plant/loop_link.py)."""
+
+    def __init__(self, read_fd: int, write_fd: int) -> None:
+        from dz_plant.loop_link import LoopLink
+        self.link = LoopLink(read_fd, write_fd)
+        self._queue: list[bytes] = []
+
+    def send(self, data: bytes) -> None:
+        self.link.send(data)
+
+    def take(self) -> bytes | None:
+        if not self._queue:
+            self._queue = self.link.receive()
+        return self._queue.pop(0) if self._queue else None
+
+    def wait(self, timeout_ns: int) -> None:
+        self.link.wait(timeout_ns)
+
+    def matched(self) -> bool:
+        return True
+
+    def close(self) -> None:
+        self.link.close()
+
+
+def _echo(seconds: float, fds: tuple[int, int] | None) -> int:
+    """The child: answer each ping with the same bytes, for ``seconds`` after the first."""
     from dz_plant.rt import apply_placement, freeze_heap
-    rclpy, context, node, msg_type, qos = _node('dz_bench_echo')
-    pub = node.create_publisher(msg_type, 'dz_bench/pong', qos)
-    sub = node.create_subscription(msg_type, 'dz_bench/ping', lambda _m: None, qos, raw=True)
-    waitset = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
+    port: Any = (_DdsPort('dz_bench_echo', 'dz_bench/pong', 'dz_bench/ping') if fds is None
+                 else _LinkPort(*fds))
     freeze_heap()
     first = None
     placed = 0
     while first is None or time.monotonic() - first < seconds + 2.0:
-        taken = take(sub)
-        if taken is None:
-            wait_for_data(context, waitset, (sub,), 5_000_000)
+        data = port.take()
+        if data is None:
+            port.wait(5_000_000)
             continue
-        pub.publish(taken[0])
+        port.send(data)
         if first is None:
             first = time.monotonic()
         if placed < 3 and time.monotonic() - first > 0.5 * placed:
             # As the controller: placed after the peer matched, again as discovery adds threads.
             apply_placement([threading.get_native_id()], 85, 90, -1)
             placed += 1
-    node.destroy_node()
-    rclpy.try_shutdown(context=context)
+    port.close()
     return 0
 
 
-def platform_round_trip(seconds: float = 5.0) -> dict[str, Any]:
+def platform_round_trip(seconds: float = 5.0, transport: str = 'dds') -> dict[str, Any]:
     """Run the bare round trip at 2 kHz for ``seconds`` and report it as the loop is reported.
 
     Both sides are child processes (``python -m dz_control.ros.round_trip``): the placement
@@ -112,14 +165,22 @@ def platform_round_trip(seconds: float = 5.0) -> dict[str, Any]:
     version pinged from the calling thread, and left dz-bench's whole process under
     SCHED_FIFO on the loop's CPU for the runs after it).
 
+    Args:
+        seconds: Length of the measured loop (s).
+        transport: ``'dds'`` (raw CDR through rclpy, the loop's transport with
+            ``run.loop_link: false`` and between hosts) or ``'link'`` (the loop link's pipes,
+            dz_plant/loop_link.py: dz-run's realtime default).
+
     Returns:
         ``on_time_ratio`` (ticks whose pong came back before the next tick), ``latency_p50_us``
         / ``latency_p99_us`` (ping publish to pong taken), ``jitter_p99_us`` (tick lateness),
         ``cpu_percent`` of the pinging process, ``placement`` (what the host refused, or
         ``'ok'``), or ``error`` when the echo never answered.
     """
+    if transport not in ('dds', 'link'):
+        raise ValueError(f"transport must be 'dds' or 'link', got {transport!r}")
     try:
-        done = subprocess.run([sys.executable, '-m', _MODULE, 'ping', str(seconds)],
+        done = subprocess.run([sys.executable, '-m', _MODULE, 'ping', str(seconds), transport],
                               capture_output=True, text=True, timeout=seconds + 60.0,
                               check=False)
     except subprocess.TimeoutExpired:
@@ -135,18 +196,25 @@ def platform_round_trip(seconds: float = 5.0) -> dict[str, Any]:
     return result
 
 
-def _ping(seconds: float) -> dict[str, Any]:
+def _ping(seconds: float, transport: str) -> dict[str, Any]:
     """The pinging child: start the echo, match, warm the path, run the loop."""
-    from dz_plant.ros.take import take
-    child = subprocess.Popen([sys.executable, '-m', _MODULE, 'echo', str(seconds)],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    rclpy, context, node, msg_type, qos = _node('dz_bench_ping')
-    pub = node.create_publisher(msg_type, 'dz_bench/ping', qos)
-    sub = node.create_subscription(msg_type, 'dz_bench/pong', lambda _m: None, qos, raw=True)
+    echo_args = [sys.executable, '-m', _MODULE, 'echo', str(seconds)]
+    if transport == 'link':
+        from dz_plant.loop_link import link_pipes
+        mine, theirs = link_pipes()
+        child = subprocess.Popen(echo_args + ['%d,%d' % theirs], pass_fds=theirs,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for fd in theirs:
+            os.close(fd)
+        port: Any = _LinkPort(*mine)
+    else:
+        child = subprocess.Popen(echo_args, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL)
+        port = _DdsPort('dz_bench_ping', 'dz_bench/ping', 'dz_bench/pong')
     result: dict[str, Any] = {}
     try:
         deadline = time.monotonic() + 30.0
-        while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
+        while not port.matched():
             if time.monotonic() > deadline or child.poll() is not None:
                 return {'error': 'the echo process never matched'}
             time.sleep(0.01)
@@ -156,15 +224,16 @@ def _ping(seconds: float) -> dict[str, Any]:
         answered = False
         while not answered and time.monotonic() < deadline:
             seq += 1
-            pub.publish(_ping_bytes(template, -seq))
+            port.send(_ping_bytes(template, -seq))
             time.sleep(0.01)
-            answered = take(sub) is not None
+            answered = port.take() is not None
+        while port.take() is not None:
+            pass
         if not answered:
             return {'error': 'the echo process never answered'}
-        result = _ping_loop(context, pub, sub, template, seconds)
+        result = _ping_loop(port, template, seconds)
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        port.close()
         try:
             child.wait(timeout=seconds + 10.0)
         except subprocess.TimeoutExpired:
@@ -173,16 +242,11 @@ def _ping(seconds: float) -> dict[str, Any]:
     return result
 
 
-def _ping_loop(context: Any, pub: Any, sub: Any, template: bytes,
-               seconds: float) -> dict[str, Any]:
+def _ping_loop(port: Any, template: bytes, seconds: float) -> dict[str, Any]:
     """The pinging loop, in this (child) process's main thread: placed as the plant's tick."""
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-
-    from dz_plant.ros.take import take, wait_for_data
     from dz_plant.rt import apply_placement, freeze_heap, wait_until
     notes = apply_placement([threading.get_native_id()], 80, 84, -1)
     freeze_heap()
-    waitset = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
     n = int(seconds * 1e9 // _PERIOD_NS)
     sent = np.zeros(n, np.int64)
     back = np.full(n, -1, np.int64)
@@ -195,21 +259,21 @@ def _ping_loop(context: Any, pub: Any, sub: Any, template: bytes,
         # As the plant's tick: wait for the answer to the last ping, sleep to the margin,
         # spin to the deadline.
         while k and back[k - 1] < 0:
-            taken = take(sub)
-            if taken is not None:
-                i = _seq(taken[0])
+            data = port.take()
+            if data is not None:
+                i = _seq(data)
                 if 0 <= i < n:
                     back[i] = time.monotonic_ns()
                 continue
             remaining = deadline - _MARGIN_NS - time.monotonic_ns()
             if remaining <= 0:
                 break
-            wait_for_data(context, waitset, (sub,), remaining)
+            port.wait(remaining)
         late[k] = wait_until(deadline, _MARGIN_NS) - deadline
         if k:
             on_time[k - 1] = back[k - 1] >= 0
         sent[k] = time.monotonic_ns()
-        pub.publish(_ping_bytes(template, k))
+        port.send(_ping_bytes(template, k))
         if k == 1000:  # discovery threads made after the first placement
             notes = apply_placement([threading.get_native_id()], 80, 84, -1)
     cpu = time.process_time() - cpu0
@@ -225,11 +289,14 @@ def _ping_loop(context: Any, pub: Any, sub: Any, template: bytes,
 
 
 def main(argv: list[str]) -> int:
-    """``python -m dz_control.ros.round_trip ping|echo SECONDS`` (the two child processes)."""
+    """``python -m dz_control.ros.round_trip ping SECONDS [dds|link]`` or ``echo SECONDS
+    [READ_FD,WRITE_FD]`` (the two child processes)."""
     role, seconds = argv[0], float(argv[1])
     if role == 'echo':
-        return _echo(seconds)
-    print(json.dumps(_ping(seconds), allow_nan=False), flush=True)
+        fds = tuple(int(x) for x in argv[2].split(',')) if len(argv) > 2 else None
+        return _echo(seconds, fds)  # type: ignore[arg-type]
+    transport = argv[2] if len(argv) > 2 else 'dds'
+    print(json.dumps(_ping(seconds, transport), allow_nan=False), flush=True)
     return 0
 
 

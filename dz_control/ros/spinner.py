@@ -82,12 +82,17 @@ class DirectSpinner:
             held a whole CPU (see :data:`REALTIME_NAP_S`).
         pollers: Called every round as the subscriptions are taken; each returns how many
             messages it handed over (dz-run's record rings, :mod:`~dz_control.ros.ring_feed`).
+        wait: Called as ``wait(timeout_ns)`` to block instead of the subscriptions' wait set
+            (the realtime controller on the loop link, dz_plant/loop_link.py: its states
+            come through a pipe, and its pollers read it).
     """
 
     def __init__(self, executor: Executor, subscriptions: list[Subscription],
                  housekeeping_s: float = 0.01, idle_after_s: float = 2e-3,
-                 nap_s: float = 0.0, pollers: Sequence[Callable[[], int]] = ()) -> None:
+                 nap_s: float = 0.0, pollers: Sequence[Callable[[], int]] = (),
+                 wait: Callable[[int], Any] | None = None) -> None:
         self.pollers = list(pollers)
+        self._wait = wait
         self.executor = executor
         self.subscriptions = subscriptions
         self.housekeeping_ns = int(housekeeping_s * 1e9)
@@ -99,7 +104,11 @@ class DirectSpinner:
                                         self._context.handle)
 
     def _block(self, timeout_ns: int) -> None:
-        """Wait until a hot subscription has data or ``timeout_ns`` passes."""
+        """Wait until a hot subscription has data (or ``wait`` returns) or ``timeout_ns``
+        passes."""
+        if self._wait is not None:
+            self._wait(timeout_ns)
+            return
         wait_for_data(self._context, self._wait_set, self.subscriptions, timeout_ns)
 
     def update_clocks(self) -> int:

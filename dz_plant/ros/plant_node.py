@@ -77,6 +77,7 @@ from dz_plant.errors import (
     report_error,
 )
 from dz_plant.limits import check_magnitudes
+from dz_plant.loop_link import LoopLink
 from dz_plant.record_ring import attach_ring
 from dz_plant.ros.cdr import JointStateLayout
 from dz_plant.ros.commander import NamedCommander, qualified_name
@@ -156,6 +157,10 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         #: ring (``record_ring``; dz_plant/record_ring.py), instead of one more DDS delivery.
         self.record_ring = (attach_ring(values['record_ring'], 'record_ring')
                             if values['record_ring'] and not self.lockstep else None)
+        #: Realtime: the private pipes to the controller (``loop_link``; dz_plant/loop_link.py):
+        #: states go out and commands come in over them, and no DDS command is read.
+        self.link = (LoopLink.from_parameter(str(values['loop_link']))
+                     if not self.lockstep else None)
         self._voltage = 0.0
         self._waiting_since_ns = time.monotonic_ns()
         self._started = False
@@ -173,17 +178,18 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         # executor spins: an executor would wake on every command and take the GIL from the
         # tick thread for nothing.
         self._io: Node | None = None
+        self._cmd_sub: Any = None
         if self.lockstep:
             self._cmd_sub = create_gid_subscription(
                 self, JointState, 'drive/command', self._on_command, STATE_QOS)
-        else:
+        elif self.link is None:  # on the link no DDS command is read (not even delivered)
             self._io = Node(f'{self.get_name()}_io', namespace=self.get_namespace(),
                             context=self.context, start_parameter_services=False)
             self._cmd_sub = create_gid_subscription(
                 self._io, JointState, 'drive/command', lambda _data, _info: None, COMMAND_QOS)
         commander = str(values['commander'])
         self.commander: NamedCommander | None = None
-        if commander:
+        if commander and self._cmd_sub is not None:
             self.commander = NamedCommander(
                 self, self._cmd_sub.topic_name, qualified_name(commander, self.get_namespace()))
             self.gate.allowed = self.commander.allows
@@ -249,6 +255,10 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
             # Raw CDR (dz_plant.ros.cdr): the round trip runs inside this call on the shared
             # CPU, and a message object doubled it (p50 about 131 against 65 us, measured).
             data = self._state_layout.encode(stamp, position, velocity, effort)
+            if self.link is not None:
+                # First: the controller (above this thread on the shared CPU) answers inside
+                # this write, before the DDS publish for everyone else.
+                self.link.send(data)
             self._state_pub.publish(data)
             if self.record_ring is not None:
                 self.record_ring.write(data, wall)   # the bag's log time: the publish time
@@ -336,6 +346,8 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
     def _commander_connected(self) -> bool:
         """Whether the commander (the named one, when ``commander`` is set) publishes
         commands and ``min_subscribers`` take the states."""
+        if self.link is not None:
+            return True   # dz-run made the link with the controller on its other end
         return (self._state_pub.get_subscription_count() >= self.config.min_subscribers
                 and self._cmd_sub.get_publisher_count() > 0
                 and (self.commander is None or bool(self.commander.refresh())))
@@ -425,6 +437,8 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
             self._io.destroy_node()
         if self.record_ring is not None:
             self.record_ring.close()
+        if self.link is not None:
+            self.link.close()
         super().destroy_node()
 
 

@@ -90,6 +90,8 @@ class PlantStatus:
             **{k: counts[k] for k in ('overruns', 'torque_off_events', 'watchdog', 'fault',
                                       'rotor_locked', 'resets')},
             'placement': None if self.placement is None else ('; '.join(self.placement) or 'ok'),
+            # How states and commands go to and from the controller (dz_plant/loop_link.py).
+            'transport': 'link' if self.link is not None else 'dds',
         }
 
     def _publish_diagnostics(self, final: bool = False) -> None:

@@ -158,7 +158,7 @@ class RealtimeLoop:
     def _await_answer(self, waitset: Any, until_ns: int) -> bool:
         """Take commands until the answer to the current state is in (``True``), or until
         ``until_ns`` (``False``)."""
-        sub = self._cmd_sub
+        sub, link = self._cmd_sub, self.link
         while True:
             if self._take_commands(until_answered=True) or not self._running:
                 return self._answered()
@@ -166,7 +166,10 @@ class RealtimeLoop:
             if remaining <= 0:
                 return False
             try:
-                wait_for_data(self.context, waitset, (sub,), remaining)
+                if link is not None:
+                    link.wait(remaining)
+                else:
+                    wait_for_data(self.context, waitset, (sub,), remaining)
             except Exception:  # noqa: BLE001 - destroyed at shutdown
                 return False
 
@@ -185,6 +188,12 @@ class RealtimeLoop:
         Returns:
             Whether the current state is answered.
         """
+        if self.link is not None:
+            # The link's commands are the controller's (no other process holds the pipe):
+            # no publisher to judge. Each is stamped as it is read, by this thread.
+            for data in self.link.receive():
+                self._on_raw_command(data, time.time_ns(), None)
+            return self._answered()
         for data, info in take_all(self._cmd_sub):
             self._on_raw_command(data, info.get('received_timestamp') or time.time_ns(),
                                  info.get('publisher_gid'))

@@ -11,8 +11,8 @@ REQUIRED = {
     'realtime': ('rate_hz', 'jitter_p50_us', 'jitter_p99_us', 'jitter_max_us', 'latency_p50_us',
                  'latency_p99_us', 'on_time_ratio', 'late_ticks', 'cpu_percent', 'missed',
                  'stale', 'skipped_states', 'torque_off_events', 'rmse_ratio_to_lockstep',
-                 'under_cpu_hog', 'platform_baseline', 'platform_baseline_round_trip', 'outcomes',
-                 'bag_consistent'),
+                 'under_cpu_hog', 'platform_baseline', 'platform_baseline_round_trip',
+                 'platform_baseline_round_trip_link', 'outcomes', 'bag_consistent'),
     'lockstep': ('steps_per_s', 'realtime_factor', 'deterministic',
                  'plant_with_trivial_responder_steps_per_s'),
     'offline': ('single_run_realtime_factor', 'per_sample_us', 'batch_run_seconds_per_s',
@@ -55,15 +55,18 @@ def test_dz_bench_writes_every_figure(tmp_path):
 
 
 @pytest.mark.realtime
-def test_platform_round_trip_answers_every_ping_and_reports_it_as_the_loop_is_reported():
-    """The bare 2 kHz round trip (dz-bench's platform_baseline_round_trip) runs between two
-    processes and reports its figures; judged loosely (wall clock on a shared host)."""
+@pytest.mark.parametrize('transport', ['dds', 'link'])
+def test_platform_round_trip_answers_every_ping_and_reports_it_as_the_loop_is_reported(
+        transport):
+    """The bare 2 kHz round trip (dz-bench's platform_baseline_round_trip, and _link over the
+    loop link's pipes) runs between two processes and reports its figures; judged loosely
+    (wall clock on a shared host)."""
     import os
     import threading
 
     from dz_control.ros.round_trip import ROUND_TRIP_FIGURES, platform_round_trip
     placed = (os.sched_getaffinity(0), os.sched_getscheduler(threading.get_native_id()))
-    trip = platform_round_trip(1.0)
+    trip = platform_round_trip(1.0, transport)
     # Both sides are child processes: the caller keeps its CPUs and its scheduling (a first
     # version pinged from the caller and left dz-bench under SCHED_FIFO on the loop's CPU).
     assert (os.sched_getaffinity(0), os.sched_getscheduler(threading.get_native_id())) == placed

@@ -73,10 +73,11 @@ except BaseException:
 '''
 
 
-def _sections(duration: float, clock_mode: str = 'lockstep') -> dict[str, dict[str, Any]]:
+def _sections(duration: float, clock_mode: str = 'lockstep',
+              loop_link: bool = True) -> dict[str, dict[str, Any]]:
     sections = load_scenario('pmsm')
     sections['plant'].update(clock_mode=clock_mode, duration_s=duration)
-    sections['run']['duration_s'] = duration
+    sections['run'].update(duration_s=duration, loop_link=loop_link)
     return sections
 
 
@@ -273,14 +274,18 @@ def _stop(proc: subprocess.Popen[str]) -> None:
 
 
 @pytest.mark.realtime
-def test_realtime_rogue_commands_are_foreign_and_never_applied():
+@pytest.mark.parametrize('loop_link', [True, False], ids=['link', 'dds'])
+def test_realtime_rogue_commands_are_foreign_and_never_applied(loop_link):
     """dz-run's realtime composition (plant and controller processes, the reset at sample
-    0) beside a rogue process that joins once the plant streams."""
+    0) beside a rogue process that joins once the plant streams. On the loop link the plant
+    reads no DDS command at all: the rogue is not even heard (0 foreign); through DDS its
+    commands are foreign."""
     realtime_host_or_skip()  # judged by tracking: the loop must hold
     rogue = _start_rogue(1e308, 0)
     cpus = os.sched_getaffinity(0)
     try:
-        result = run_scenario('pmsm', _sections(3.0, 'realtime'), stall_timeout_s=20.0)
+        result = run_scenario('pmsm', _sections(3.0, 'realtime', loop_link),
+                              stall_timeout_s=20.0)
     finally:
         _stop(rogue)
     # The run pinned this process off the realtime CPU and gave its CPUs back at the end (kept,
@@ -289,7 +294,10 @@ def test_realtime_rogue_commands_are_foreign_and_never_applied():
     rt = result.summary['realtime']
     # The rogue answers the states it sees (best effort, its own CPU): 496-5,378 of 6,000
     # measured in 4 runs.
-    assert rt['foreign_commands'] > 100, rt
+    if loop_link:
+        assert rt['foreign_commands'] == 0, rt
+    else:
+        assert rt['foreign_commands'] > 100, rt
     assert result.summary['foreign_commands'] == rt['foreign_commands']
     # Loose: realtime tracking is host-bound (0.92-1.00x lockstep measured on a quiet host);
     # the rogue driving gives about 1 rad.
@@ -304,7 +312,9 @@ def test_realtime_rogue_racing_from_the_start_never_owns_the_drive():
     realtime_host_or_skip()  # judged by tracking: the loop must hold
     rogue = _start_rogue(5.0, 0, wait_seen=0)
     try:
-        result = run_scenario('pmsm', _sections(3.0, 'realtime'), stall_timeout_s=20.0)
+        # Through DDS: on the loop link (the default) the plant reads no DDS command at all.
+        result = run_scenario('pmsm', _sections(3.0, 'realtime', loop_link=False),
+                              stall_timeout_s=20.0)
     finally:
         _stop(rogue)
     rt = result.summary['realtime']

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import signal
 import struct
 import subprocess
 import sys
@@ -23,7 +22,7 @@ from dz_plant.errors import ParameterError
 from dz_plant.ros.plant_node import PlantNode
 from dz_plant.ros.qos import REALTIME_QOS, STATE_QOS
 
-from .conftest import spin_until
+from .conftest import spin_until, stop_with_sigint
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -136,14 +135,7 @@ def _plant_process(*params: str) -> subprocess.Popen:
 
 
 def _stop(proc: subprocess.Popen) -> str:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        _, err = proc.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        _, err = proc.communicate()
-    return err
+    return stop_with_sigint(proc)[1]
 
 
 @pytest.mark.realtime

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -26,7 +25,7 @@ from dz_control.realtime import REALTIME_KEYS
 from dz_plant.errors import EXIT_FAULT, EXIT_NOT_HELD, EXIT_OK
 from dz_plant.ros.qos import REALTIME_QOS, STATE_QOS, ns_to_stamp
 
-from .conftest import realtime_host_or_skip, spin_until
+from .conftest import realtime_host_or_skip, spin_until, stop_with_sigint
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -52,14 +51,7 @@ def _plant(*params: str) -> subprocess.Popen:
 
 
 def _stop(proc: subprocess.Popen) -> tuple[int, str]:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        _, err = proc.communicate(timeout=15)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        _, err = proc.communicate()
-    return proc.returncode, err
+    return stop_with_sigint(proc)
 
 
 class _Probe:

@@ -13,20 +13,14 @@ import yaml
 from dz_control.bag import BagReader, header_stamp_ns
 from dz_control.ros.compose import run_scenario
 from dz_control.ros.ring_feed import RING_TOPICS, RingFeed
-from dz_control.scenario import load_scenario
 from dz_plant.errors import ParameterError
 from dz_plant.record_ring import RecordRing, rings_supported
 
+from .conftest import unplaced_realtime
+
 
 def _sections(rings: bool, duration_s: float = 2.0) -> dict:
-    sections = load_scenario('pmsm')
-    sections['plant'].update(clock_mode='realtime', realtime_priority=0, cpu=-2,
-                             keep_awake=False, duration_s=duration_s)
-    # A wide following-error limit: this test is about the bag, and an unplaced loop on a slow
-    # host may trip the shipped one (the run would end early, its bag still consistent).
-    sections['controller'].update(realtime_priority=0, cpu=-2, following_error_limit=10.0)
-    sections['run'].update(duration_s=duration_s, record_rings=rings)
-    return sections
+    return unplaced_realtime(duration_s, record_rings=rings)
 
 
 def _recorded(bag) -> dict[str, list]:

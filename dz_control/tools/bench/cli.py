@@ -143,13 +143,14 @@ def bench_realtime(duration_s: float = 30.0, repeats: int = 3,
     module docstring): medians and spread over ``repeats``, the platform baselines measured in
     the same run, the RMSE beside the lockstep RMSE of the same scenario, and ``hog_repeats``
     runs beside a one-core CPU hog, which must hold or fault, never diverge."""
-    baseline, busy, trips, runs, hogged = [], [], [], [], []
+    baseline, busy, trips, link_trips, runs, hogged = [], [], [], [], [], []
     lockstep = run_scenario('pmsm', _pmsm_c4(duration_s, 'lockstep')).summary['tracking_rmse']
     with tempfile.TemporaryDirectory(prefix='dz-bench-') as tmp:
         for _ in range(repeats):
             baseline.append(platform_lateness())
             busy.append(platform_lateness(busy=True))
             trips.append(platform_round_trip())
+            link_trips.append(platform_round_trip(transport='link'))
             runs.append(realtime_once(_pmsm_c4(duration_s, 'realtime'), Path(tmp)))
         for _ in range(hog_repeats):
             hogged.append(realtime_once(_pmsm_c4(duration_s, 'realtime'), Path(tmp), hog=True))
@@ -181,6 +182,9 @@ def bench_realtime(duration_s: float = 30.0, repeats: int = 3,
     out['platform_baseline'] = _collect(baseline)
     out['platform_baseline_busy_wait'] = _collect(busy)
     out['platform_baseline_round_trip'] = _round_trips(trips)
+    # The same bare round trip over the loop link's pipes: the realtime runs' own transport
+    # unless the scenario sets run.loop_link: false (then the DDS one above is theirs).
+    out['platform_baseline_round_trip_link'] = _round_trips(link_trips)
     out['duration_s'] = duration_s
     return out
 
