@@ -25,7 +25,8 @@
                                  # command older than that harms more than 0 V does
     # Placement of the executable: plant and controller share one CPU under SCHED_FIFO, every
     # DDS thread above its loop (measured design; figures in docs/RELIABILITY.md).
-    realtime_priority: 80        # tick thread (lowest of the loop)
+    realtime_priority: 80        # tick thread (lowest of the loop); on the loop link too: above
+                                 # the controller (86) it faulted 5 of 9 30 s runs (RELIABILITY.md)
     dds_priority: 84             # every other thread of the plant process
     cpu: -1                      # the last CPU, shared with the controller (-2 = no pinning)
     spin_margin_us: 20.0         # sleep to 20 us before each deadline, then spin (us of CPU)

@@ -162,6 +162,9 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         self.link = (LoopLink.from_parameter(str(values['loop_link']))
                      if not self.lockstep else None)
         self._voltage = 0.0
+        #: On the link: the state sent to the controller and not yet published for others,
+        #: ``(CDR bytes, wall ns)`` (:meth:`publish_for_others`).
+        self._for_others: tuple[bytes, int] | None = None
         self._waiting_since_ns = time.monotonic_ns()
         self._started = False
         # wait_for_reset: duration_s counts from the first ~/reset (dz-run's sample 0).
@@ -256,14 +259,30 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
             # CPU, and a message object doubled it (p50 about 131 against 65 us, measured).
             data = self._state_layout.encode(stamp, position, velocity, effort)
             if self.link is not None:
-                # First: the controller (above this thread on the shared CPU) answers inside
-                # this write, before the DDS publish for everyone else.
+                # The controller gets it first; everyone else once its answer is in
+                # (publish_for_others, from the tick after the wait), so that neither this
+                # publish nor the ring write is in the round trip.
+                self.publish_for_others()
                 self.link.send(data)
-            self._state_pub.publish(data)
-            if self.record_ring is not None:
-                self.record_ring.write(data, wall)   # the bag's log time: the publish time
+                self._for_others = (data, wall)
+            else:
+                self._state_pub.publish(data)
+                if self.record_ring is not None:
+                    self.record_ring.write(data, wall)   # the bag's log time: the publish time
         if self.state_tap is not None:  # the live view beside (dz_control.ros.live.tap)
             self.state_tap(stamp, position, velocity, effort)
+
+    def publish_for_others(self) -> None:
+        """On the link: publish the state last sent to the controller on DDS and write it to
+        the record ring, if not done yet (its log time stays the time it was sent)."""
+        with self._lock:
+            pending, self._for_others = self._for_others, None
+            if pending is None:
+                return
+            data, wall = pending
+            self._state_pub.publish(data)
+            if self.record_ring is not None:
+                self.record_ring.write(data, wall)
 
     def _end_step(self) -> int | None:
         """The step at which the run is done (``duration_s`` from the epoch), ``None`` when
@@ -278,6 +297,7 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
 
     def _finish(self, error: str | None = None, code: int = EXIT_FAILED) -> None:
         self._running = False
+        self.publish_for_others()   # on the link: the run's last state, for the bag too
         if error is not None and self.error is None:
             self.error = error
             self.exit_code = code

@@ -89,6 +89,8 @@ class RealtimeLoop:
             # already queued when publish() returns), then sleep to just before the deadline
             # and spin to it: sleep overshoot is the latency tail (p99 70-168 us measured).
             answered = self._await_answer(waitset, deadline - self._margin_ns)
+            if self.link is not None:
+                self.publish_for_others()   # the answer is in (or the wait is over)
             now = time.monotonic_ns()
             # Far behind (the host stalled us for 20 ms or more): no burst of back-to-back
             # ticks to catch up. The periods that passed are stepped on with the drive's rule

@@ -67,9 +67,14 @@ def test_a_closed_peer_is_seen_not_raised_and_its_wait_sleeps(pair):
 
 def test_the_wait_times_out_below_a_millisecond(pair):
     _, controller = pair
-    t0 = time.monotonic_ns()
-    assert not controller.wait(200_000)
-    assert time.monotonic_ns() - t0 < 900_000   # poll() would have waited 1 ms
+    waits = []
+    for _ in range(21):
+        t0 = time.monotonic_ns()
+        assert not controller.wait(200_000)
+        waits.append(time.monotonic_ns() - t0)
+    # poll() would have waited a whole millisecond each time; the median is robust to the
+    # host's stalls (one wait took 1.14 ms in a busy suite).
+    assert sorted(waits)[10] < 900_000, waits
 
 
 def test_the_parameter_names_two_open_descriptors():
