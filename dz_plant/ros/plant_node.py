@@ -162,9 +162,9 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
         self.link = (LoopLink.from_parameter(str(values['loop_link']))
                      if not self.lockstep else None)
         self._voltage = 0.0
-        #: On the link: the state sent to the controller and not yet published for others,
-        #: ``(CDR bytes, wall ns)`` (:meth:`publish_for_others`).
-        self._for_others: tuple[bytes, int] | None = None
+        #: On the link: the state (CDR bytes) sent to the controller and not yet published
+        #: on DDS (:meth:`publish_for_others`).
+        self._for_others: bytes | None = None
         self._waiting_since_ns = time.monotonic_ns()
         self._started = False
         # wait_for_reset: duration_s counts from the first ~/reset (dz-run's sample 0).
@@ -259,12 +259,16 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
             # CPU, and a message object doubled it (p50 about 131 against 65 us, measured).
             data = self._state_layout.encode(stamp, position, velocity, effort)
             if self.link is not None:
-                # The controller gets it first; everyone else once its answer is in
-                # (publish_for_others, from the tick after the wait), so that neither this
-                # publish nor the ring write is in the round trip.
+                # The controller gets it first; DDS subscribers once its answer is in
+                # (publish_for_others, from the tick after the wait), so that the publish is
+                # not in the round trip. The record ring before the link: a plant killed
+                # between the two left a bag holding the answer to a state it did not hold
+                # (test_faults.py, plant SIGKILL).
                 self.publish_for_others()
+                if self.record_ring is not None:
+                    self.record_ring.write(data, wall)
                 self.link.send(data)
-                self._for_others = (data, wall)
+                self._for_others = data
             else:
                 self._state_pub.publish(data)
                 if self.record_ring is not None:
@@ -273,16 +277,12 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
             self.state_tap(stamp, position, velocity, effort)
 
     def publish_for_others(self) -> None:
-        """On the link: publish the state last sent to the controller on DDS and write it to
-        the record ring, if not done yet (its log time stays the time it was sent)."""
+        """On the link: publish the state last sent to the controller on DDS, if not done
+        yet (its record-ring copy went before the link)."""
         with self._lock:
             pending, self._for_others = self._for_others, None
-            if pending is None:
-                return
-            data, wall = pending
-            self._state_pub.publish(data)
-            if self.record_ring is not None:
-                self.record_ring.write(data, wall)
+            if pending is not None:
+                self._state_pub.publish(pending)
 
     def _end_step(self) -> int | None:
         """The step at which the run is done (``duration_s`` from the epoch), ``None`` when
