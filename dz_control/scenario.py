@@ -37,6 +37,7 @@ from dz_control.paramyaml import (
 from dz_plant.errors import ParameterError
 
 __all__ = [
+    'run_flag',
     'SCENARIOS',
     'SECTIONS',
     'apply_overrides',
@@ -94,6 +95,18 @@ def scenario_path(name_or_path: str | os.PathLike[str]) -> Path:
 SECTIONS = ('plant', 'controller', 'identify', 'run')
 #: The parameters of the ``run:`` section.
 RUN_KEYS = ('duration_s', 'loop_link', 'min_on_time_ratio', 'record_rings')
+
+
+def run_flag(run: Mapping[str, Any], key: str, default: bool) -> bool:
+    """The boolean ``run.<key>`` option (``default`` when absent).
+
+    Raises:
+        ParameterError: it is not a boolean.
+    """
+    value = run.get(key, default)
+    if not isinstance(value, bool):
+        raise ParameterError(f'run.{key} must be true or false, got {value!r}')
+    return value
 
 
 def _known_keys(node: str) -> tuple[str, ...] | None:

@@ -25,7 +25,8 @@ from dz_control.procfs import cpu_seconds, rss_mb
 from dz_control.realtime import SATURATED_CPU_PERCENT, loop_cpu_percent
 from dz_control.ros.record_node import Recorder
 from dz_control.ros.spinner import DirectSpinner
-from dz_plant.errors import EXIT_FAULT, DriveFault, ParameterError
+from dz_control.scenario import run_flag
+from dz_plant.errors import EXIT_FAULT, DriveFault
 from dz_plant.loop_link import link_pipes
 
 __all__ = ['ProcessLoop', 'cpu_now', 'int_or', 'reset_when_streaming', 'rss_now', 'run_wall_s',
@@ -145,10 +146,7 @@ def use_loop_link(run: Mapping[str, Any]) -> bool:
     Raises:
         ParameterError: ``loop_link`` is not a boolean.
     """
-    wanted = run.get('loop_link', True)
-    if not isinstance(wanted, bool):
-        raise ParameterError(f'run.loop_link must be true or false, got {wanted!r}')
-    return wanted
+    return run_flag(run, 'loop_link', True)
 
 
 def int_or(text: str | None, default: int) -> int:

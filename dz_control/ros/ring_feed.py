@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from dz_plant.errors import ParameterError
+from dz_control.scenario import run_flag
 from dz_plant.record_ring import RecordRing, rings_supported
 
 __all__ = ['RING_TOPICS', 'RingFeed', 'use_rings']
@@ -34,10 +34,7 @@ def use_rings(run: Mapping[str, Any]) -> bool:
     Raises:
         ParameterError: ``record_rings`` is not a boolean.
     """
-    wanted = run.get('record_rings', True)
-    if not isinstance(wanted, bool):
-        raise ParameterError(f'run.record_rings must be true or false, got {wanted!r}')
-    return wanted and rings_supported()
+    return run_flag(run, 'record_rings', True) and rings_supported()
 
 
 class RingFeed:
