@@ -264,11 +264,17 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
                 # not in the round trip. The record ring before the link: a plant killed
                 # between the two left a bag holding the answer to a state it did not hold
                 # (test_faults.py, plant SIGKILL).
+                # Without a record ring the bag is recorded from DDS, whose log time is the
+                # receive time: published after the answer, a state was logged after the
+                # command answering it (CI, test_record_rings.py[dds]). There the publish goes
+                # first, into the round trip (p50 316 against 245 us, docs/RELIABILITY.md).
                 self.publish_for_others()
                 if self.record_ring is not None:
                     self.record_ring.write(data, wall)
+                    self._for_others = data
+                else:
+                    self._state_pub.publish(data)
                 self.link.send(data)
-                self._for_others = data
             else:
                 self._state_pub.publish(data)
                 if self.record_ring is not None:
@@ -277,8 +283,8 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
             self.state_tap(stamp, position, velocity, effort)
 
     def publish_for_others(self) -> None:
-        """On the link: publish the state last sent to the controller on DDS, if not done
-        yet (its record-ring copy went before the link)."""
+        """On the link with a record ring: publish the state last sent to the controller on
+        DDS, if not done yet (its record-ring copy went before the link)."""
         with self._lock:
             pending, self._for_others = self._for_others, None
             if pending is not None:
