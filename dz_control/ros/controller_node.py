@@ -494,15 +494,21 @@ def main(args: list[str] | None = None) -> int:
     idle_after = 0.0 if node.realtime else float(node._values['busy_poll_s'])
     if node.realtime:
         freeze_heap()
-    # Housekeeping (timers, parameter services) every 250 ms in realtime: an executor turn
-    # costs about 0.5 ms here and holds the shared CPU above the plant's tick; every 50 ms it
-    # made the plant's late ticks come in bursts 50 ms apart (measured, 15 s runs).
+    # Housekeeping (timers, parameter services) every 250 ms in realtime, where it holds the
+    # shared CPU above the plant's tick: the watchdog is called directly and the executor
+    # gets a turn only for a service request (only_when_ready). Each turn was an executor
+    # spin (560 us empty), and the 1 Hz one with the diagnostics made the plant's tick late
+    # by 1-2 ms once a second (67 such jumps in a 30 s run, each within 0.5 ms of a controller
+    # diagnostics message; 2026-12-17). Every 50 ms the turns had made the late ticks come in
+    # bursts 50 ms apart (15 s runs). A thread of its own for the executor was tried: its GIL
+    # hand-offs to the FIFO loop thread halved the states answered (3 of 3 runs faulted).
     # Lockstep: every 10 ms.
     spinner = DirectSpinner(executor, hot_subscriptions([node], ('joint_states',)),
                             housekeeping_s=0.25 if node.realtime else 0.01,
                             idle_after_s=idle_after,
                             pollers=[node.take_linked_states] if node.link is not None else [],
-                            wait=node.link.wait if node.link is not None else None)
+                            wait=node.link.wait if node.link is not None else None,
+                            only_when_ready=node.realtime)
     stopped = EXIT_OK
     try:
         spinner.spin_until(lambda: not rclpy.ok(), place, check_every_s=0.05)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Sequence
+from contextlib import ExitStack
 from typing import Any
 
 from rclpy.executors import Executor
@@ -37,7 +38,8 @@ from rclpy.time_source import TimeSource
 
 from dz_plant.ros.take import take, wait_for_data
 
-__all__ = ['REALTIME_NAP_S', 'DirectSpinner', 'hot_subscriptions', 'time_source_subscriptions']
+__all__ = ['REALTIME_NAP_S', 'DirectSpinner', 'hot_subscriptions', 'time_source_subscriptions',
+           'due_timers', 'services_ready']
 
 #: How long dz-run's recorder sleeps between drains beside a realtime loop (s). Busy-polling,
 #: dz-run held a whole CPU (100%) beside a 2 kHz loop, and with both virtual CPUs busy the host
@@ -59,6 +61,40 @@ def hot_subscriptions(nodes: Iterable[Any], topics: Iterable[str]) -> list[Subsc
     wanted = tuple('/' + t.lstrip('/') for t in topics)
     return [s for n in nodes for s in n.subscriptions
             if s.topic_name.endswith(wanted) and not _is_time_source(s)]
+
+
+def due_timers(nodes: Iterable[Any]) -> list[Any]:
+    """The timers of ``nodes`` that are due (not canceled)."""
+    due = []
+    for node in nodes:
+        for timer in node.timers:
+            with timer.handle:
+                if timer.handle.is_timer_ready():
+                    due.append(timer)
+    return due
+
+
+def services_ready(nodes: Iterable[Any], waitsets: dict[int, Any]) -> bool:
+    """Whether a service of ``nodes`` has a request waiting (a bare rcl wait set polled with no
+    timeout; ``waitsets`` keeps it between calls, by service count). About 120 us for a
+    node's seven parameter services, against 560 us for an empty executor turn."""
+    nodes = list(nodes)
+    services = [srv for node in nodes for srv in node.services]
+    if not services:
+        return False
+    context = nodes[0].context
+    waitset = waitsets.get(len(services))
+    if waitset is None:
+        waitset = waitsets[len(services)] = _rclpy.WaitSet(0, 0, 0, 0, len(services), 0,
+                                                            context.handle)
+    with ExitStack() as held:
+        held.enter_context(context.handle)
+        waitset.clear_entities()
+        for srv in services:
+            held.enter_context(srv.handle)
+            waitset.add_service(srv.handle)
+        waitset.wait(0)
+        return bool(waitset.get_ready_entities('service'))
 
 
 def time_source_subscriptions(nodes: Iterable[Any]) -> list[Subscription]:
@@ -85,13 +121,23 @@ class DirectSpinner:
         wait: Called as ``wait(timeout_ns)`` to block instead of the subscriptions' wait set
             (the realtime controller on the loop link, dz_plant/loop_link.py: its states
             come through a pipe, and its pollers read it).
+        only_when_ready: Each housekeeping turn, call the due timers' callbacks directly and
+            give the executor a turn only when a service has a request (:func:`due_timers`,
+            :func:`services_ready`); timer callbacks must then take no argument. For the realtime
+            controller, whose turns hold the loop's shared CPU above the plant's tick: an
+            empty ``spin_once`` costs about 560 us there (p50 of 200), and the plant's
+            ticks were late by 1-2 ms at each turn that also ran the 1 Hz diagnostics.
     """
 
     def __init__(self, executor: Executor, subscriptions: list[Subscription],
                  housekeeping_s: float = 0.01, idle_after_s: float = 2e-3,
                  nap_s: float = 0.0, pollers: Sequence[Callable[[], int]] = (),
-                 wait: Callable[[int], Any] | None = None) -> None:
+                 wait: Callable[[int], Any] | None = None,
+                 only_when_ready: bool = False) -> None:
         self.pollers = list(pollers)
+        self.only_when_ready = only_when_ready
+        self.turns = 0   # executor turns given
+        self._ready_waitsets: dict[int, Any] = {}
         self._wait = wait
         self.executor = executor
         self.subscriptions = subscriptions
@@ -121,6 +167,19 @@ class DirectSpinner:
                 sub.callback(taken[0])
                 n += 1
         return n
+
+    def _serve_ready(self) -> None:
+        """The turn of ``only_when_ready``: call the due timers' callbacks here (an executor
+        turn for the controller's 1 Hz watchdog cost 560 us more than its callback), and give
+        the executor a turn only when a service has a request."""
+        nodes = self.executor.get_nodes()
+        for timer in due_timers(nodes):
+            with timer.handle:
+                timer.handle.call_timer()   # what the executor does before the callback
+            timer.callback()
+        if services_ready(nodes, self._ready_waitsets):
+            self.executor.spin_once(timeout_sec=0.0)
+            self.turns += 1
 
     def _poll_once(self) -> int:
         n = 0
@@ -155,10 +214,14 @@ class DirectSpinner:
             # when more is queued): the empty take that followed each message cost the
             # realtime controller about 20 us of its 230 a state (measured 2026-12-17).
             if not self.nap_s and now - last_activity >= self.idle_after_ns:
-                self._block(min(next_house - now, 1_000_000))
+                self._block(max(0, min(next_house - now, 1_000_000)))
             if now >= next_house:
-                self.update_clocks()
-                self.executor.spin_once(timeout_sec=0.0)
+                if self.only_when_ready:
+                    self._serve_ready()
+                else:
+                    self.update_clocks()
+                    self.executor.spin_once(timeout_sec=0.0)
+                    self.turns += 1
                 next_house = time.monotonic_ns() + self.housekeeping_ns
             if check is not None and now >= next_check:
                 check()
