@@ -227,6 +227,13 @@ class Window:
 
     Diagnostics go to WARN when, over the last second, the on-time ratio drops below
     :attr:`MIN_ON_TIME` or latency p99 exceeds one period (the issue's rule).
+
+    The latencies go into a :class:`Histogram` (1 us bins to 2 ms), not a list: the p99 of a
+    second's 2,000 latencies through ``np.percentile`` took 250-290 us of C holding the GIL,
+    and it ran under the loop's lock, so the tick thread waited for it and for whatever
+    preempted the executor meanwhile: the plant's tick was late by 1-2 ms once a second (20 of
+    26 such jumps in a 30 s run came with a plant diagnostics message, 2026-12-17). The node
+    swaps in a fresh window under its lock (:meth:`swap`, O(1)) and reads the old one outside.
     """
 
     MIN_ON_TIME = 0.95
@@ -234,7 +241,7 @@ class Window:
     def __init__(self) -> None:
         self.ticks = 0
         self.missed = 0
-        self.latencies_ns: list[int] = []
+        self.latency = Histogram()
 
     def tick(self, missed: bool) -> None:
         """Count a tick, and whether it had no fresh answer to the previous state."""
@@ -247,14 +254,19 @@ class Window:
         self.ticks += periods
         self.missed += periods
 
-    def roll(self) -> tuple[float | None, float | None]:
-        """``(on_time_ratio, latency_p99_us)`` of the window (``None`` when empty), then clear."""
+    def figures(self) -> tuple[float | None, float | None]:
+        """``(on_time_ratio, latency_p99_us)`` of the window (``None`` when empty; the p99 is
+        a bin centre, to 1 us below 2 ms)."""
         on_time = 1.0 - self.missed / self.ticks if self.ticks else None
-        p99 = (float(np.percentile(np.asarray(self.latencies_ns), 99)) / 1e3
-               if self.latencies_ns else None)
-        self.ticks = self.missed = 0
-        self.latencies_ns = []
+        p99 = self.latency.summary_us()[1] if self.latency.n else None
         return on_time, p99
+
+    def roll(self) -> tuple[float | None, float | None]:
+        """:meth:`figures`, then clear."""
+        out = self.figures()
+        self.ticks = self.missed = 0
+        self.latency = Histogram()
+        return out
 
 
 class Histogram:

@@ -95,8 +95,12 @@ class PlantStatus:
         }
 
     def _publish_diagnostics(self, final: bool = False) -> None:
-        with self._lock:   # the tick updates the window under it
-            window = self._window.roll() if not final else (None, None)
+        window: tuple[float | None, float | None] = (None, None)
+        if not final:
+            fresh = Window()   # made outside the lock, swapped in under it (Window's docstring)
+            with self._lock:   # the tick updates the window under it
+                last, self._window = self._window, fresh
+            window = last.figures()
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: servo drive'
         status.hardware_id = f'{self.get_namespace().rstrip("/")}/{self.get_name()}:{self.sim.model.name}'

@@ -277,6 +277,6 @@ class RealtimeLoop:
             sent = self._publish_wall_ns.get(step)
             if sent is not None:
                 self._stats.latency.add(received_ns - sent)
-                self._window.latencies_ns.append(received_ns - sent)
+                self._window.latency.add(received_ns - sent)
             self._voltage = v
             self.watchdog.feed(now)

@@ -54,11 +54,16 @@ def test_window_reports_on_time_and_latency_p99_then_clears():
     assert w.roll() == (None, None)
     for k in range(100):
         w.tick(missed=k < 10)
-        w.latencies_ns.append(100_000 if k < 98 else 900_000)
+        w.latency.add(100_000 if k < 98 else 900_000)
     on_time, p99 = w.roll()
     assert on_time == pytest.approx(0.90)
-    assert 100.0 < p99 <= 900.0
+    # The 99th of 100 latencies is one of the two at 900 us (bin centre, 1 us bins).
+    assert p99 == pytest.approx(900.5)
     assert w.roll() == (None, None)
+    for k in range(100):   # the p99 over 1% in the tail: 99 at 100 us
+        w.tick(missed=False)
+        w.latency.add(100_000 if k < 99 else 900_000)
+    assert w.roll() == (1.0, pytest.approx(100.5))
 
 
 def _plant(**over: str) -> dict[str, str]:
