@@ -74,7 +74,12 @@ ANALYSIS_FIELDS = ('reference', 'reference_velocity', 'error', 'effort_desired',
 _DEFAULT_PERIOD_NS = 500_000  # 2 kHz, used for the first sample only
 
 #: Samples in a row inside the capture band before the limit is armed (0.1 s at 2 kHz); see
-#: ControllerNode._check_following_error.
+#: ControllerNode._check_following_error. "In a row" also means no state skipped between them:
+#: a controller that cannot keep up yet (a realtime start, before placement) answers too late
+#: for the plant to apply, the drive stays torque off and the error inside the band says
+#: nothing. Counted so, the limit armed there, and tripped once the reference left the idle
+#: motor: "plant faulted before the run started", |e| = 0.059 and 0.104 against 0.05, 36-44 ms
+#: after the plant's first fresh command (2 of 8 realtime starts, 2026-12-17).
 CAPTURE_SAMPLES = 200
 #: The capture band, as a fraction of the following-error limit. With the whole limit as the
 #: band, a controller joining a streaming plant (its first command 2.5 s after the plant's
@@ -254,7 +259,10 @@ class ControllerNode(SchemaNode):
             # (realtime: the newest-only reader dropped them while we computed).
             if self._period_ns is None or dt_ns < self._period_ns:
                 self._period_ns = dt_ns
-            self.skipped_states += max(round(dt_ns / self._period_ns) - 1, 0)
+            skipped = max(round(dt_ns / self._period_ns) - 1, 0)
+            self.skipped_states += skipped
+            if skipped and self._captured < CAPTURE_SAMPLES:
+                self._captured = 0   # not keeping up: not captured yet (CAPTURE_SAMPLES)
         self._last_ns = ns
         self._last_wall = time.monotonic()
         self._plant_gid = publisher  # the plant followed: this state is computed on

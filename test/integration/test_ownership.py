@@ -417,3 +417,38 @@ def test_a_pull_in_inside_the_limit_does_not_arm_it_a_capture_does(context):
         assert controller.fault is not None and 'never captured' not in controller.fault
     finally:
         controller.destroy_node()
+
+
+def test_states_skipped_before_the_capture_do_not_count_towards_it(context):
+    """A controller that skips states (not keeping up: a realtime start before placement) has
+    its answers come too late for the plant, which stays torque off; an error inside the band
+    then is no capture. Counted so, the limit armed on the idle motor and tripped before the
+    run started (2 of 8 realtime starts)."""
+    from dz_control.ros.controller_node import CAPTURE_SAMPLES
+    controller = ControllerNode(parameter_overrides=dict(
+        load_scenario('pmsm')['controller'], clock_mode='lockstep', capture_timeout_s=60.0),
+        context=context)
+    layout = JointStateLayout(['motor'], 1, 1, 1)
+    law = controller.law
+    compute = law.compute_values
+
+    def on_reference(*args):   # the error the law reports: 0, inside the band throughout
+        out = list(compute(*args))
+        out[4] = 0.0
+        return out
+
+    law.compute_values = on_reference
+    try:
+        # Two states a period apart (the period is the smallest stamp step), then every other
+        # one: inside the band all the way, yet nothing armed.
+        for k in [0, *range(1, 4 * CAPTURE_SAMPLES, 2)]:
+            controller._on_state(layout.encode(k * PERIOD_NS, (0.0,), (0.0,), (0.0,)),
+                                 {'publisher_gid': b'P' * 16})
+        assert controller.skipped_states >= CAPTURE_SAMPLES
+        assert controller._captured < CAPTURE_SAMPLES
+        # Keeping up (every state), the same loop captures.
+        start = 4 * CAPTURE_SAMPLES
+        assert _feed(controller, range(start, start + CAPTURE_SAMPLES + 5), 0.0) is None
+        assert controller._captured == CAPTURE_SAMPLES
+    finally:
+        controller.destroy_node()
