@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -53,6 +53,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from dz_control.config import build_control_law, controller_config, controller_defaults
+from dz_control.ros.controller_status import ControllerStatus
 from dz_control.ros.spinner import DirectSpinner, hot_subscriptions
 from dz_plant.errors import EXIT_FAULT, EXIT_OK, ParameterError, report_error
 from dz_plant.limits import check_magnitudes
@@ -97,7 +98,7 @@ def analysis_names(signals: Mapping[str, Any]) -> list[str]:
                                     for k in signals]
 
 
-class ControllerNode(SchemaNode):
+class ControllerNode(ControllerStatus, SchemaNode):
     """Dead-zone compensating controller node (see the module docstring).
 
     Args:
@@ -370,65 +371,6 @@ class ControllerNode(SchemaNode):
         self.get_logger().error(f'fault: {reason}; commanding 0 V and torque off')
         self._fault_pub.publish(String(data=reason))
         self.publish_diagnostics()
-
-    def _watchdog(self) -> None:
-        silent = time.monotonic() - self._last_wall > self.command_timeout_s
-        if silent != self._plant_silent:
-            self._plant_silent = silent
-            if silent and self.answered:
-                self.get_logger().warning(
-                    f'no joint state for {self.command_timeout_s} s: not commanding')
-        self.publish_diagnostics()
-
-    def figures(self) -> dict[str, Any]:
-        """Counters for summaries and diagnostics (numbers)."""
-        return {'answered': self.answered, 'duplicate_states': self.duplicates,
-                'resets': self.resets, 'skipped_states': self.skipped_states,
-                'rejected_states': self.rejected_states, 'internal_resets': self.internal_resets,
-                'foreign_states': self.foreign_states}
-
-    def publish_diagnostics(self, final: bool = False) -> None:
-        """The controller's status: ERROR on a fault, WARN when the plant fell silent or the
-        host refused the realtime placement, else OK. Once the final one (the whole run's
-        counters) is out, the periodic ones stop: the final word stays the last."""
-        if self._final_sent and not final:
-            return
-        self._final_sent = self._final_sent or final
-        silent = self._plant_silent and self.answered
-        status = DiagnosticStatus()
-        status.name = f'{self.get_name()}: controller'
-        status.hardware_id = f'{self.get_namespace().rstrip("/")}/{self.get_name()}'
-        if self.fault is not None:
-            status.level, status.message = DiagnosticStatus.ERROR, f'fault: {self.fault}'
-        elif silent:
-            status.level, status.message = DiagnosticStatus.WARN, 'plant silent'
-        elif self.foreign_states > self._foreign_seen:
-            status.level = DiagnosticStatus.WARN
-            status.message = (f'{self.foreign_states - self._foreign_seen} state(s) of another '
-                              'joint_states publisher: a second plant on the domain')
-        elif self.rejected_states > self._rejected_seen:
-            status.level = DiagnosticStatus.WARN
-            status.message = f'{self.rejected_states - self._rejected_seen} bad state(s) rejected'
-        elif self.internal_resets > self._resets_seen:
-            status.level = DiagnosticStatus.WARN
-            status.message = 'non-finite control output: controller state reset'
-        elif self.placement:
-            status.level = DiagnosticStatus.WARN
-            status.message = 'realtime placement refused: ' + '; '.join(self.placement)
-        else:
-            status.level, status.message = DiagnosticStatus.OK, 'running'
-        values: dict[str, Any] = {**self.figures(), **self.law.signals(), 'final': final}
-        if self.placement is not None:
-            values['placement'] = '; '.join(self.placement) or 'ok'
-        status.values = [KeyValue(key=k, value=str(v).lower() if isinstance(v, bool) else str(v))
-                         for k, v in values.items()
-                         if v is not None and not (isinstance(v, float) and math.isnan(v))]
-        self._rejected_seen, self._resets_seen = self.rejected_states, self.internal_resets
-        self._foreign_seen = self.foreign_states
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [status]
-        self._diag_pub.publish(msg)
 
     # -- live parameters -------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
