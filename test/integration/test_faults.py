@@ -799,7 +799,11 @@ def test_realtime_plant_counts_duplicates_and_ignores_future_stamps(context, tmp
         bogus.name, bogus.effort = ['motor'], [-5.0]
         n_eff = len(state['efforts'])
         pub.publish(bogus)
-        probe.spin_for(1.5)
+        # Until the commander here has answered 1,000 more states (1.5 s fixed was too short on
+        # a loaded host: a fresh clone's commander got 604 in it, twice, 2026-12-17); the
+        # future stamp stays in the future for 50 s.
+        probe.spin_until(lambda: len(state['efforts']) > n_eff + 1020, 10.0)
+        probe.spin_for(0.5)   # a diagnostics message after them
         after = probe.plant[-1]
         efforts_after = np.asarray(state['efforts'][n_eff + 20:])
     finally:
