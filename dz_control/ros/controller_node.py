@@ -451,7 +451,8 @@ def main(args: list[str] | None = None) -> int:
     # by 1-2 ms once a second (67 such jumps in a 30 s run, each within 0.5 ms of a controller
     # diagnostics message; 2026-12-17). Every 50 ms the turns had made the late ticks come in
     # bursts 50 ms apart (15 s runs). A thread of its own for the executor was tried: its GIL
-    # hand-offs to the FIFO loop thread halved the states answered (3 of 3 runs faulted).
+    # hand-offs to the FIFO loop thread cut the states answered to 1,572 and 106 a second
+    # against 2,000 (3 of 3 runs faulted).
     # Lockstep: every 10 ms.
     spinner = DirectSpinner(executor, hot_subscriptions([node], ('joint_states',)),
                             housekeeping_s=0.25 if node.realtime else 0.01,
