@@ -233,7 +233,8 @@ class Window:
     and it ran under the loop's lock, so the tick thread waited for it and for whatever
     preempted the executor meanwhile: the plant's tick was late by 1-2 ms once a second (20 of
     26 such jumps in a 30 s run came with a plant diagnostics message, 2026-12-17). The node
-    swaps in a fresh window under its lock (:meth:`swap`, O(1)) and reads the old one outside.
+    swaps in a fresh window under its lock (O(1)) and reads the old one's :meth:`figures`
+    outside it (``PlantStatus._publish_diagnostics``).
     """
 
     MIN_ON_TIME = 0.95

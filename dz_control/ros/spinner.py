@@ -172,6 +172,7 @@ class DirectSpinner:
         """The turn of ``only_when_ready``: call the due timers' callbacks here (an executor
         turn for the controller's 1 Hz watchdog cost 560 us more than its callback), and give
         the executor a turn only when a service has a request."""
+        self.update_clocks()   # as the full turn does, for a node on sim time
         nodes = self.executor.get_nodes()
         for timer in due_timers(nodes):
             with timer.handle:

@@ -259,15 +259,14 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
             # CPU, and a message object doubled it (p50 about 131 against 65 us, measured).
             data = self._state_layout.encode(stamp, position, velocity, effort)
             if self.link is not None:
-                # The controller gets it first; DDS subscribers once its answer is in
-                # (publish_for_others, from the tick after the wait), so that the publish is
-                # not in the round trip. The record ring before the link: a plant killed
-                # between the two left a bag holding the answer to a state it did not hold
-                # (test_faults.py, plant SIGKILL).
-                # Without a record ring the bag is recorded from DDS, whose log time is the
-                # receive time: published after the answer, a state was logged after the
-                # command answering it (CI, test_record_rings.py[dds]). There the publish goes
-                # first, into the round trip (p50 316 against 245 us, docs/RELIABILITY.md).
+                # With a record ring: the ring before the link (a plant killed between the
+                # two left a bag holding the answer to a state it did not hold: test_faults.py,
+                # plant SIGKILL), the DDS publish once the answer is in (publish_for_others,
+                # after the tick's wait), out of the round trip. Without one the bag is
+                # recorded from DDS, whose log time is the receive time: published after the
+                # answer, a state was logged after the command answering it (CI,
+                # test_record_rings.py[dds]), so there it goes before the link, into the round
+                # trip (p50 316 against 245 us, docs/RELIABILITY.md).
                 self.publish_for_others()
                 if self.record_ring is not None:
                     self.record_ring.write(data, wall)
