@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -24,35 +23,14 @@ from sensor_msgs.msg import JointState
 from dz_control.bag import BagReader, header_stamp_ns
 from dz_control.ros.compose import run_scenario
 from dz_plant.errors import ParameterError
-from dz_plant.loop_link import LoopLink, link_pipes
-from dz_plant.ros.cdr import JointStateLayout
+from dz_plant.loop_link import link_pipes
 from dz_plant.ros.qos import REALTIME_QOS, STATE_QOS
 
 from .conftest import spin_until, stop_with_sigint, unplaced_realtime
 
 ROOT = Path(__file__).resolve().parents[2]
+ANSWERER = Path(__file__).with_name('link_answerer.py')
 UNPLACED = ('realtime_priority:=0', 'cpu:=-2', 'keep_awake:=false')
-
-
-class _LinkController(threading.Thread):
-    """The controller's end of the link: answers each state with ``volts`` for its stamp."""
-
-    def __init__(self, link: LoopLink, volts: float) -> None:
-        super().__init__(daemon=True)
-        self.link, self.volts = link, volts
-        self.layout = JointStateLayout(['motor'], 0, 0, 1)
-        self.states: list[int] = []
-        self.running = True
-
-    def run(self) -> None:
-        while self.running:
-            if not self.link.wait(50_000_000):
-                continue
-            states = self.link.receive()
-            if states:
-                stamp = JointStateLayout.stamp_ns(states[-1])
-                self.states.append(stamp)
-                self.link.send(self.layout.encode(stamp, effort=(self.volts,)))
 
 
 def test_a_linked_plant_obeys_the_link_and_hears_no_dds_command(context):
@@ -65,10 +43,15 @@ def test_a_linked_plant_obeys_the_link_and_hears_no_dds_command(context):
                             pass_fds=plant_fds)
     for fd in plant_fds:
         os.close(fd)
-    # The link answers 0 V (inside the dead-zone: no torque); a rogue on DDS answers every
-    # state it sees with 3 V (about 60 N m if it were applied).
-    controller = _LinkController(LoopLink(*controller_fds), 0.0)
-    controller.start()
+    # The link answers 0 V (inside the dead-zone: no torque), from a process of its own
+    # (link_answerer.py says why); a rogue on DDS answers every state it sees with 3 V (about
+    # 60 N m if it were applied).
+    controller = subprocess.Popen(
+        [sys.executable, str(ANSWERER), *map(str, controller_fds), '0.0'],
+        env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, pass_fds=controller_fds)
+    for fd in controller_fds:
+        os.close(fd)
     rogue = Node('rogue', context=context)
     pub = rogue.create_publisher(JointState, 'drive/command', STATE_QOS)
     seen: list[JointState] = []
@@ -94,22 +77,22 @@ def test_a_linked_plant_obeys_the_link_and_hears_no_dds_command(context):
         # The plant has no drive/command subscription: the rogue's commands are not delivered.
         assert rogue.count_subscribers('/drive/command') == 0
     finally:
-        controller.running = False
         code, err = stop_with_sigint(proc)
-        controller.join(timeout=2)
-        controller.link.close()
+        answered, answerer_err = controller.communicate(timeout=15)
         rogue.destroy_node()
     values = diag[-1]
     assert values['transport'] == 'link'
     assert values['foreign_commands'] == '0', values
-    # Stale ones are the link's own late answers (this test's thread beside its executor),
-    # not the rogue's 2,000 and more.
+    # Stale ones are the link's own late answers, not the rogue's 2,000 and more.
     assert int(values['stale_commands']) < 0.05 * int(values['ticks']), values
-    # Fresh link commands fed the watchdog (torque on) and answered ticks on time: loose, the
-    # answering thread shares this test's interpreter with its executor (0.24-1.0 here).
+    # Fresh link commands fed the watchdog (torque on) and answered ticks on time. How many of
+    # the ticks is the loop's health, judged where the host can hold it (test_realtime_loop.py,
+    # dz-bench); here, unplaced beside this test's executor, that some hundreds were taken.
     assert values['watchdog'] == 'ok', values
-    assert float(values['on_time_ratio']) > 0.05 and float(values['latency_p50_us']) > 0, values
-    assert len(controller.states) > 100   # it took the newest state each time it ran
+    ticks, missed = int(values['ticks']), int(values['missed_commands'])
+    assert ticks - missed > 100 and float(values['latency_p50_us']) > 0, values
+    assert controller.returncode == 0, answerer_err
+    assert int(answered) > 100   # it took the newest state each time it ran
     # The link's 0 V, not the rogue's 3 V: the torque sensor reads its noise only.
     assert abs(np.mean([s.effort[0] for s in seen[-500:]])) < 0.1
     assert code == 130 and 'Traceback' not in err, err
