@@ -90,6 +90,7 @@ from dz_plant.ros.qos import (
     STATE_QOS,
     ns_to_stamp,
 )
+from dz_plant.ros.lockstep_loop import LockstepLoop
 from dz_plant.ros.realtime_loop import RealtimeLoop
 from dz_plant.ros.take import create_gid_subscription
 from dz_plant.rt import KeepAwake, freeze_heap, release_gil_handoff
@@ -98,7 +99,7 @@ from dz_plant.signals import as_error, defer_signals, stop_code
 __all__ = ['PlantNode', 'main']
 
 
-class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
+class PlantNode(LockstepLoop, RealtimeLoop, PlantStatus, SchemaNode):
     """Servo-drive plant emulator node (see the module docstring).
 
     Args:
@@ -315,58 +316,6 @@ class PlantNode(RealtimeLoop, PlantStatus, SchemaNode):
             self.finished.set_result(self.error is None)
 
     # -- commands -------------------------------------------------------------------------
-    def _on_command(self, data: bytes, info: dict[str, Any]) -> None:
-        """Lockstep: apply the owner's answer to the current state and publish the next one
-        (raw CDR with the publisher's GID: :func:`~dz_plant.ros.take.create_gid_subscription`)."""
-        now = time.monotonic_ns()
-        parsed = self._parse_command(data)
-        if parsed is None:
-            return
-        gate = self.gate
-        step = gate.step_of(parsed[0])
-        if step is None:
-            return
-        publisher = info.get('publisher_gid')
-        if self.lockstep:
-            with self._lock:
-                if self._done() or self.error is not None:
-                    return  # the run is over: the answer to the final state is not applied
-                if not self._started:
-                    gate.stale += 1
-                    return
-                if self._foreign(publisher, now):
-                    return
-                sent = self._publish_wall_ns.get(step)
-                if sent is not None:
-                    self._stats.latency.add(now - sent)
-                if not gate.lockstep_accepts(step, self.sim.step_index):
-                    return
-                gate.claim(publisher, now)
-                self.sim.step(parsed[1])
-                self._waiting_since_ns = time.monotonic_ns()
-                self._publish_state()
-                if self._done():
-                    self._finish()
-
-    # -- lockstep ---------------------------------------------------------------------------
-    def _lockstep_start(self) -> None:
-        """Publish state 0 once a commander is connected; then watch for unanswered states."""
-        if self.error is not None or self.finished.done():
-            return
-        if not self._started:
-            if not self._commander_connected():
-                return
-            with self._lock:
-                self._started = True
-                self._waiting_since_ns = time.monotonic_ns()
-                self._publish_state()
-            return
-        timeout = self.config.lockstep_timeout_s
-        waited = (time.monotonic_ns() - self._waiting_since_ns) / 1e9
-        if timeout > 0.0 and waited > timeout:
-            self._finish(f'lockstep: no command answered state {self.sim.step_index} '
-                         f'(t = {self.sim.t:.4f} s) within lockstep_timeout_s = {timeout} s')
-
     # -- realtime ---------------------------------------------------------------------------
     def _commander_connected(self) -> bool:
         """Whether the commander (the named one, when ``commander`` is set) publishes
