@@ -19,16 +19,18 @@ teardown short (a bag half closed): it is remembered, not raised.
 """
 from __future__ import annotations
 
+import os
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
 
 from dz_plant.errors import EXIT_INTERRUPTED, EXIT_TERMINATED, DzServoError, Terminated
 
 __all__ = ['Interrupted', 'StopSignal', 'as_error', 'atomic', 'defer_signals',
-           'install_stop_handlers', 'signals_deferred', 'stop_code', 'stop_error']
+           'install_stop_handlers', 'signals_deferred', 'stop_code', 'stop_error',
+           'wake_on_signals']
 
 
 class Interrupted(DzServoError):
@@ -82,6 +84,52 @@ def signals_deferred() -> Iterator[list[int]]:
         yield _pending
     finally:
         _deferring[0] -= 1
+
+
+@contextmanager
+def wake_on_signals(wake: Callable[[], None]) -> Iterator[None]:
+    """Within the block, a SIGINT or SIGTERM also calls ``wake()`` (e.g. an executor's
+    ``wake``), so that a main thread blocked in a C wait returns and raises
+    :class:`StopSignal` at once rather than at the end of its wait.
+
+    Why: Python runs a signal's handler only once the main thread is back in Python, so a
+    main thread in ``spin_once(timeout_sec=T)`` answered a signal up to ``T`` late, and the
+    realtime plant's 0.1 s turns for that (each empty turn Python holding the GIL, at normal
+    priority) made its 2 kHz tick over 100 us late ten times a second (session 14,
+    dz_plant/ros/plant_node.py's ``main``).
+    How: the interpreter writes each signal's number to a pipe (``signal.set_wakeup_fd``),
+    and a thread blocked on its read end calls ``wake()``. Only the main thread may set the
+    wakeup fd: from another thread this does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    previous = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+
+    def relay() -> None:
+        while True:
+            try:
+                data = os.read(read_fd, 64)
+            except OSError:
+                return
+            if not data:
+                return   # the write end closed: the block is over
+            try:
+                wake()
+            except Exception:  # noqa: BLE001 - an executor already shut down: nothing to wake
+                return
+
+    thread = threading.Thread(target=relay, name='signal-wake', daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        signal.set_wakeup_fd(previous)
+        os.close(write_fd)
+        thread.join(timeout=1.0)
+        os.close(read_fd)
 
 
 class atomic:  # noqa: N801 - used like a function: ``with atomic():``

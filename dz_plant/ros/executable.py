@@ -30,7 +30,7 @@ from rclpy.signals import SignalHandlerOptions
 from dz_plant.config import ParamSpec
 from dz_plant.errors import ParameterError
 from dz_plant.ros.dds_profile import use_profile
-from dz_plant.signals import install_stop_handlers
+from dz_plant.signals import install_stop_handlers, wake_on_signals
 
 __all__ = ['frees_ros', 'handle_help', 'help_text', 'init_ros', 'parameter_lines', 'release_context',
            'spin_until', 'wants_help']
@@ -96,10 +96,13 @@ def init_ros(args: list[str] | None, context: Context | None = None) -> None:
 
 def spin_until(executor: Executor, done: Callable[[], bool], turn_s: float = 0.1) -> None:
     """Spin ``executor`` until ``done()`` or its context is shut down, in turns of at most
-    ``turn_s`` (s) so that a signal is raised promptly."""
+    ``turn_s`` (s): ``done()`` is read after each turn, so a ``done`` set from another thread
+    should wake the executor (``executor.wake()``). A signal wakes it at once
+    (:func:`~dz_plant.signals.wake_on_signals`)."""
     context = executor.context
-    while not done() and context.ok():
-        executor.spin_once(timeout_sec=turn_s)
+    with wake_on_signals(executor.wake):
+        while not done() and context.ok():
+            executor.spin_once(timeout_sec=turn_s)
 
 
 def handle_help(args: Sequence[str] | None, prog: str, ros_name: str, doc: str | None,

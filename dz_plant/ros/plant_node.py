@@ -314,8 +314,9 @@ class PlantNode(LockstepLoop, RealtimeLoop, PlantStatus, SchemaNode):
             self._diag_timer.cancel()
             self._publish_diagnostics(final=True)
             self.finished.set_result(self.error is None)
+            if self.executor is not None:
+                self.executor.wake()   # main's turn returns now, not at the end of its wait
 
-    # -- commands -------------------------------------------------------------------------
     # -- realtime ---------------------------------------------------------------------------
     def _commander_connected(self) -> bool:
         """Whether the commander (the named one, when ``commander`` is set) publishes
@@ -460,7 +461,14 @@ def main(args: list[str] | None = None) -> int:
     executor.add_node(node)
     stopped = EXIT_OK
     try:
-        spin_until(executor, node.finished.done)
+        # Turns of 1 s: the end of the run and a signal wake the executor (spin_until), and
+        # the 1 Hz diagnostics timer does anyway. With 0.1 s turns each empty turn (Python
+        # holding the GIL at normal priority; 560 us in the controller, session 13) made the
+        # realtime tick over 100 us late ten times a second. One 30 s run each, from the bags'
+        # log times (session 14): 345 bursts of ticks over 100 us late, many 100 ms apart,
+        # against 154; lateness p99 109 against 61 us; the plant's jitter p99 94.5 against
+        # 31.5 us.
+        spin_until(executor, node.finished.done, turn_s=1.0)
     except KeyboardInterrupt as err:  # SIGINT / SIGTERM (dz_plant.signals): 130 / 143
         stopped = stop_code(err)
     except ExternalShutdownException:

@@ -40,3 +40,41 @@ def test_without_a_signal_nothing_happens(handlers):
     with atomic():
         x = 1
     assert x == 1
+
+
+def test_a_signal_wakes_a_main_thread_blocked_in_a_long_executor_turn():
+    """spin_until in 30 s turns (a node with nothing to do) still stops within a second of a
+    SIGINT or SIGTERM (dz_plant.signals.wake_on_signals); without the wake the signal would
+    wait for the turn to end."""
+    import subprocess
+    import sys
+    import textwrap
+    import time
+    code = textwrap.dedent('''
+        import sys, rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from dz_plant.ros.executable import init_ros, spin_until
+        from dz_plant.signals import StopSignal
+        init_ros(None)
+        ex = SingleThreadedExecutor()
+        ex.add_node(rclpy.create_node('idle'))
+        print('spinning', flush=True)
+        try:
+            spin_until(ex, lambda: False, turn_s=30.0)
+        except StopSignal as err:
+            print('stopped', err.signum, flush=True)
+    ''')
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        proc = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            assert proc.stdout.readline().strip() == 'spinning', proc.stderr.read()
+            time.sleep(0.5)   # well inside the first 30 s turn
+            sent = time.monotonic()
+            proc.send_signal(sig)
+            out, err = proc.communicate(timeout=20)
+            took = time.monotonic() - sent
+        finally:
+            proc.kill()
+        assert out.strip() == f'stopped {int(sig)}', err
+        assert took < 5.0, took   # the turn would have run 29.5 s more
