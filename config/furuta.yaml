@@ -96,9 +96,6 @@
     busy_poll_s: 0.002           # lockstep executable: poll between states; realtime always blocks
     realtime_priority: 85        # realtime executable: loop thread, above the plant's threads
     dds_priority: 90             # realtime executable: every other thread of the controller
-    yield_priority: 0            # realtime, on the link: 79 drops the loop below the plant's tick
-                                 # once a command is written (latency p99 -50 us, jitter not
-                                 # better; docs/RELIABILITY.md, session 14). 0 = no drop
     record_ring_command: ''       # realtime: dz-run's ring of the commands (it sets it)
     record_ring_analysis: ''      # realtime: dz-run's ring of controller/analysis
     loop_link: ''                 # realtime: dz-run's pipes to the plant (it sets them)

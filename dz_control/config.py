@@ -99,13 +99,6 @@ def _spec_table(controller: str, cls: type[Controller]) -> dict[str, ParamSpec]:
         'dds_priority': ParamSpec(
             90, 'realtime executable: SCHED_FIFO priority of the DDS and other threads, above '
             'the loop thread [unitless]', 0, 99),
-        'yield_priority': ParamSpec(
-            0, 'realtime executable on the loop link: once a command is written, the loop '
-            "thread drops to this SCHED_FIFO priority (79: below the plant's tick, 80) until "
-            'its DDS publishes and ring writes for that state are done, so the plant takes '
-            'the answer first: latency p99 about 50 us lower, tick jitter p99 no better and '
-            'at times worse (docs/RELIABILITY.md, session 14); 0 = no drop [unitless]',
-            0, 99),
         'cpu': ParamSpec(
             -1, "realtime executable: the CPU every thread is pinned to, the plant's (-1 = the "
             'last CPU, -2 = no pinning) [unitless]', -2, 4095),

@@ -53,8 +53,7 @@ import time
 from collections.abc import Iterable
 from typing import BinaryIO
 
-__all__ = ['BACKGROUND_THREADS', 'LOOP_SWITCH_INTERVAL_S', 'KeepAwake', 'PriorityDrop',
-           'apply_placement',
+__all__ = ['BACKGROUND_THREADS', 'LOOP_SWITCH_INTERVAL_S', 'KeepAwake', 'apply_placement',
            'freeze_heap', 'last_cpu', 'pin_threads', 'prompt_gil_handoff', 'release_gil_handoff',
            'set_realtime_priority', 'thread_ids', 'thread_name', 'wait_until']
 
@@ -198,68 +197,6 @@ def apply_placement(loop_tids: Iterable[int], loop_priority: int, dds_priority: 
                 notes.append(why)
     _set_normal(sorted(background))
     return notes
-
-
-class PriorityDrop:
-    """The calling thread's ``SCHED_FIFO`` priority dropped for a while and put back: the
-    realtime controller's loop thread, once a command is written on the loop link, drops below
-    the plant's tick until its publishes for that state are done.
-
-    Why: on the shared CPU the controller's loop (85) is above the plant's tick (80), so the
-    plant can take a command only once the controller blocks, after the command's and the
-    analysis's DDS publishes and ring writes. Below the tick, the pipe write lets the plant
-    preempt at once, and the publishes run while the tick sleeps. Measured (session 14,
-    ``dz-bench --only realtime --repeats 3 --realtime-s 30``, two alternating pairs): latency
-    p99 164.5 and 148.5 us against 197.5 and 235.5 without the drop, but tick jitter p99 88.5
-    and 51.5 against 35.5 and 60.5 us. So it is a choice (``yield_priority``), off by
-    default. It needs the tick to block for the answer while it catches up after a stall
-    (dz_plant/ros/realtime_loop.py); before that, 6 runs skipped 80-161 states each and one
-    faulted.
-
-    Args:
-        to: The priority to drop to (1..99; 0 = never drop).
-    """
-
-    def __init__(self, to: int) -> None:
-        self.to = int(to)
-        self._low: os.sched_param | None = None
-        self._high: os.sched_param | None = None
-        self.dropped = False
-
-    def arm(self) -> bool:
-        """Arm the drop if the calling thread runs under ``SCHED_FIFO`` above ``to`` (read
-        now: call it from the thread, once placed).
-
-        Returns:
-            Whether :meth:`drop` will change the priority.
-        """
-        self._low = self._high = None
-        if self.to <= 0 or not hasattr(os, 'sched_getscheduler'):
-            return False
-        if os.sched_getscheduler(0) != os.SCHED_FIFO:
-            return False
-        current = os.sched_getparam(0).sched_priority
-        if self.to >= current:
-            return False
-        self._low, self._high = os.sched_param(self.to), os.sched_param(current)
-        return True
-
-    @property
-    def armed(self) -> bool:
-        """Whether :meth:`drop` changes the priority."""
-        return self._low is not None
-
-    def drop(self) -> None:
-        """Drop the calling thread to ``to`` (when armed)."""
-        if self._low is not None and not self.dropped:
-            os.sched_setparam(0, self._low)
-            self.dropped = True
-
-    def restore(self) -> None:
-        """Put the calling thread's priority back (when dropped)."""
-        if self.dropped:
-            os.sched_setparam(0, self._high)
-            self.dropped = False
 
 
 class KeepAwake:

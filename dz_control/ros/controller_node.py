@@ -64,7 +64,7 @@ from dz_plant.ros.executable import handle_help, init_ros
 from dz_plant.ros.params import SchemaNode
 from dz_plant.ros.qos import FAULT_QOS, REALTIME_QOS, STATE_QOS, stamp_to_ns
 from dz_plant.ros.take import create_gid_subscription
-from dz_plant.rt import PriorityDrop, apply_placement, freeze_heap
+from dz_plant.rt import apply_placement, freeze_heap
 from dz_plant.signals import as_error, defer_signals, stop_code
 
 __all__ = ['ANALYSIS_FIELDS', 'ControllerNode', 'analysis_names', 'main']
@@ -184,8 +184,6 @@ class ControllerNode(ControllerStatus, SchemaNode):
         #: process on the loop's CPU).
         self.link = (LoopLink.from_parameter(str(self._values['loop_link']))
                      if self.realtime else None)
-        #: Armed once placed (main): the loop thread below the plant's tick after each command.
-        self.priority_drop = PriorityDrop(int(self._values['yield_priority']))
         if self.link is None:
             create_gid_subscription(self, JointState, 'joint_states', self._on_state,
                                     REALTIME_QOS if self.realtime else STATE_QOS)
@@ -301,12 +299,9 @@ class ControllerNode(ControllerStatus, SchemaNode):
 
     def _send_command(self, command: bytes) -> None:
         """A command's raw CDR to the plant: over the link first (the plant waits for it),
-        then on DDS for everyone else, then to the tap. On the link the loop thread then
-        drops below the plant's tick (``yield_priority``, :class:`~dz_plant.rt.PriorityDrop`)
-        until :meth:`take_linked_states` is done with the state."""
+        then on DDS for everyone else, then to the tap."""
         if self.link is not None:
             self.link.send(command)
-            self.priority_drop.drop()
         self._cmd_pub.publish(command)
         if self.command_tap is not None:
             self.command_tap(command)
@@ -316,10 +311,7 @@ class ControllerNode(ControllerStatus, SchemaNode):
         ones are skipped, counted from their stamps as on DDS); returns how many came."""
         states = self.link.receive() if self.link is not None else []
         if states:
-            try:
-                self._on_state(states[-1], {'publisher_gid': None})
-            finally:
-                self.priority_drop.restore()
+            self._on_state(states[-1], {'publisher_gid': None})
         return len(states)
 
     def destroy_node(self) -> None:
@@ -441,8 +433,6 @@ def main(args: list[str] | None = None) -> int:
                 node.get_logger().warning('realtime placement refused, running anyway: '
                                           + '; '.join(notes))
             node.placement = notes
-            if node.link is not None:
-                node.priority_drop.arm()
             placed['n'] += 1
             placed['at'] = now
 

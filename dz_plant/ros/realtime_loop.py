@@ -88,13 +88,7 @@ class RealtimeLoop:
             # Block for the answer to the state just published (on a shared CPU it is usually
             # already queued when publish() returns), then sleep to just before the deadline
             # and spin to it: sleep overshoot is the latency tail (p99 70-168 us measured).
-            # Behind schedule (catching up after a stall) the answer still gets up to half a
-            # period: a controller that drops below the tick once it has answered
-            # (yield_priority, dz_plant/rt.py: PriorityDrop) runs only when the tick blocks,
-            # and catch-up ticks that never blocked starved it (80-161 states skipped a 30 s
-            # run, and one fault in 6 runs, session 14). Half a period still catches up.
-            answered = self._await_answer(
-                waitset, max(deadline - self._margin_ns, time.monotonic_ns() + period // 2))
+            answered = self._await_answer(waitset, deadline - self._margin_ns)
             if self.link is not None:
                 self.publish_for_others()   # the answer is in (or the wait is over)
             now = time.monotonic_ns()

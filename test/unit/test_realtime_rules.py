@@ -305,38 +305,3 @@ def test_an_unanswered_reset_names_a_saturated_cpu_only_when_it_was():
     # A process that ended meanwhile (None) or no time passed: nothing is claimed.
     assert _saturation_note(before, {'plant': None, 'controller': 21.0}, 1.0) == ''
     assert _saturation_note(before, {'plant': 11.0, 'controller': 21.0}, 0.0) == ''
-
-
-@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='Linux scheduling')
-def test_priority_drop_lowers_the_thread_and_puts_it_back_only_when_it_can():
-    """In a child process: a SCHED_FIFO 85 thread dropped to 79 runs at 79 until restored,
-    once however often it is asked; a drop to or above its priority, a drop to 0 and a thread
-    under normal scheduling are never armed (where the host refuses FIFO, only the last)."""
-    code = textwrap.dedent('''
-        import json, os
-        from dz_plant.rt import PriorityDrop
-        out = {'normal': PriorityDrop(79).arm()}
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(85))
-        except PermissionError:
-            print(json.dumps(out)); raise SystemExit(0)
-        prio = lambda: os.sched_getparam(0).sched_priority
-        d = PriorityDrop(79)
-        out['armed'] = d.arm()
-        d.restore(); out['restore_first'] = prio()
-        d.drop(); d.drop(); out['dropped'] = prio()
-        d.restore(); out['restored'] = prio(); d.restore(); out['twice'] = prio()
-        out['at_or_above'] = [PriorityDrop(p).arm() for p in (85, 90)]
-        out['zero'] = PriorityDrop(0).arm()
-        print(json.dumps(out))
-    ''')
-    res = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=60, env=dict(os.environ))
-    assert res.returncode == 0, res.stderr
-    out = json.loads(res.stdout)
-    assert out['normal'] is False
-    if len(out) == 1:
-        return   # FIFO refused here: nothing more to arm
-    assert out['armed'] is True and out['restore_first'] == 85
-    assert out['dropped'] == 79 and out['restored'] == 85 and out['twice'] == 85
-    assert out['at_or_above'] == [False, False] and out['zero'] is False
