@@ -1,9 +1,14 @@
 """A stop signal inside an atomic section (a bag write) is raised when the section ends, not
-in its middle (dz_plant.signals.atomic)."""
+in its middle (dz_plant.signals.atomic); a signal wakes a main thread blocked in a long
+executor turn (dz_plant.signals.wake_on_signals)."""
 from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
+import textwrap
+import time
 
 import pytest
 
@@ -43,13 +48,9 @@ def test_without_a_signal_nothing_happens(handlers):
 
 
 def test_a_signal_wakes_a_main_thread_blocked_in_a_long_executor_turn():
-    """spin_until in 30 s turns (a node with nothing to do) still stops within a second of a
-    SIGINT or SIGTERM (dz_plant.signals.wake_on_signals); without the wake the signal would
-    wait for the turn to end."""
-    import subprocess
-    import sys
-    import textwrap
-    import time
+    """spin_until in 30 s turns (a node with nothing to do) still stops within 5 s of a SIGINT
+    or SIGTERM (dz_plant.signals.wake_on_signals; 0.15-0.17 s measured for the plant);
+    without the wake the signal would wait for the turn to end."""
     code = textwrap.dedent('''
         import sys, rclpy
         from rclpy.executors import SingleThreadedExecutor
