@@ -5,10 +5,9 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
-import time
 
 from dz_control.ros.live import shared
-from dz_control.ros.live.shared import MIRROR_PERIOD_NS, SharedTaps, SharedView
+from dz_control.ros.live.shared import SharedTaps, SharedView
 from dz_plant.ros.cdr import JointStateLayout
 
 
@@ -21,7 +20,9 @@ class _Controller:
     command_tap = analysis_tap = None
 
 
-def test_mirror_is_read_once_rate_limited_and_flushed_to_the_newest():
+def test_mirror_is_pulled_read_once_and_flushed_to_the_newest():
+    """The run copies a stream into the block only after the view asked (its take), the
+    first message after that, once; the end of the run mirrors the newest of each."""
     taps = SharedTaps()
     view = SharedView(taps.name)
     try:
@@ -31,26 +32,53 @@ def test_mirror_is_read_once_rate_limited_and_flushed_to_the_newest():
         assert view.mode == 'tap'
         layout = JointStateLayout(['motor'], 1, 1, 1)
         cmd = JointStateLayout(['motor'], 0, 0, 1)
-        start = time.monotonic_ns()
-        for k in range(2000):   # a fast lockstep stream: far more than one per mirror period
+
+        def publish(k: int) -> None:
             plant.state_tap(k * 500_000, [0.001 * k], [0.5], [0.0])
             controller.command_tap(cmd.encode(k * 500_000, effort=(0.01 * k,)))
-        elapsed = time.monotonic_ns() - start
-        first = view.slots['joint_states'].take()
-        assert first is not None and view.slots['joint_states'].take() is None   # once
-        # At most one copy per mirror period and stream (plus the first).
-        mirrored = taps._seq[0] // 2
-        assert 1 <= mirrored <= elapsed // MIRROR_PERIOD_NS + 1
-        taps.flush()   # the end of the run: the newest of each stream
-        last = view.slots['joint_states'].take()
-        assert last == layout.encode(1999 * 500_000, [0.001 * 1999], [0.5], [0.0])
-        assert view.slots['drive/command'].take() == cmd.encode(1999 * 500_000,
-                                                                effort=(0.01 * 1999,))
+
+        for k in range(1000):   # nobody asked yet: nothing is copied
+            publish(k)
+        assert taps._seq == [0, 0, 0]
+        assert view.slots['joint_states'].take() is None   # asks for the next one
+        for k in range(1000, 2000):
+            publish(k)
+        assert taps._seq[0] == 2   # one copy: the first state after the ask
+        assert view.slots['joint_states'].take() == layout.encode(
+            1000 * 500_000, [0.001 * 1000], [0.5], [0.0])
+        assert view.slots['drive/command'].take() is None   # never asked for
+        publish(2000)
+        assert taps._seq[:2] == [4, 2]   # the state asked again at its take; the command now
+        assert view.slots['joint_states'].take() == layout.encode(
+            2000 * 500_000, [0.001 * 2000], [0.5], [0.0])
+        publish(2001)
+        taps.flush()   # the end of the run: the newest of each stream, asked for or not
+        assert view.slots['joint_states'].take() == layout.encode(
+            2001 * 500_000, [0.001 * 2001], [0.5], [0.0])
+        assert view.slots['drive/command'].take() == cmd.encode(2001 * 500_000,
+                                                                effort=(0.01 * 2001,))
         assert view.slots['controller/analysis'].take() is None   # nothing published
         # The in-process slots still hold the newest too (the thread view reads those).
-        assert taps.slots['joint_states'].take() == last
+        assert taps.slots['drive/command'].take() == cmd.encode(2001 * 500_000,
+                                                                effort=(0.01 * 2001,))
     finally:
         view.close()
+        taps.close()
+
+
+def test_paused_taps_leave_the_nodes_as_without_the_view():
+    taps = SharedTaps()
+    try:
+        plant, controller = _Plant(), _Controller()
+        taps.attach(plant, controller)
+        hooks = (plant.state_tap, controller.command_tap, controller.analysis_tap)
+        assert None not in hooks and taps.plant is plant
+        taps.pause(True)
+        assert (plant.state_tap, controller.command_tap, controller.analysis_tap) == (None,) * 3
+        taps.pause(True)   # twice: still parked, not lost
+        taps.pause(False)
+        assert (plant.state_tap, controller.command_tap, controller.analysis_tap) == hooks
+    finally:
         taps.close()
 
 
@@ -113,10 +141,11 @@ def test_a_realtime_run_feeds_the_view_from_its_recorder_not_a_reader_of_its_own
         assert set(recorder.taps) == {'/joint_states', '/drive/command', '/controller/analysis'}
         layout = JointStateLayout(['motor'], 1, 1, 1)
         states = [layout.encode(k * 500_000, [0.001 * k], [0.5], [0.0]) for k in range(500)]
+        assert view.slots['joint_states'].take() is None   # the view asks
         for data in states:   # as the recorder's hot path calls them
             recorder.taps['/joint_states'](data)
-        first = view.slots['joint_states'].take()
-        assert first in states and view.slots['joint_states'].take() is None
+        assert view.slots['joint_states'].take() == states[0]   # the first after the ask
+        assert view.slots['joint_states'].take() is None         # once
         taps.flush()
         assert view.slots['joint_states'].take() == states[-1]   # the newest, as sent
         assert taps.slots['joint_states'].take() == states[-1]   # bytes, not re-encoded

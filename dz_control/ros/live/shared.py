@@ -7,41 +7,46 @@ the view to without moved between 0.57 and 1.06 (:data:`~dz_control.ros.live.tap
 a bare Python thread waking at 100 Hz beside the loop cost as much, so the interpreter lock
 shared with the loop's only thread was the suspect. Here the view runs in its own process
 (its own interpreter, on the other core) and the loop's thread only copies a message into a
-shared block now and then:
+shared block when the view asks for one:
 
 * :class:`SharedTaps` (the run's side) keeps :class:`~dz_control.ros.live.tap.LiveTaps`'
-  in-process slots and mirrors each stream into the block at most every
-  :data:`MIRROR_PERIOD_NS` (5 times the default display rate, 100 Hz): a clock read per
-  message, a copy of the bytes (and for the state its encoding) a few hundred times a second.
-  :meth:`SharedTaps.flush` mirrors the newest of each at the end, so the last sample of a
-  run is what the viewer ends on.
+  in-process slots and, per stream, copies the next message into the block after the view
+  raised that stream's *want* flag (pull): a byte read per message, a copy of the bytes (and
+  for the state its encoding) once per display tick. :meth:`SharedTaps.flush` mirrors the
+  newest of each at the end, so the last sample of a run is what the viewer ends on.
 * :class:`SharedView` (the view's side) reads the block with the same interface as
-  ``LiveTaps`` (``mode``, ``slots[topic].take()``), each sample once.
+  ``LiveTaps`` (``mode``, ``slots[topic].take()``), each sample once, and raises the stream's
+  want flag at every take.
 
-The block: a header (the run's ``mode``: undecided, in-process taps, or DDS) and one slot per
-stream, each a sequence counter (a seqlock: odd while written), a length and the CDR bytes.
-A reader that meets an odd or changed counter takes nothing that tick and gets the sample at
-the next one.
+Why pull: the first design copied each stream at most every 2 ms (push, 500 Hz), deciding by a
+clock read per message. Measured with ``dz-bench``'s interleaved windows (the taps taken off
+and put back every 0.1 s within one lockstep run, no view process, 2026-12-25): lockstep
+steps/s with the push taps on were 0.947 and 0.953 of those with them off, against 0.987 for
+the in-process slots alone; the view process and its client added nothing measurable (0.956
+and 0.944 with both). The pull figures are in :data:`~dz_control.ros.live.tap.MEASURED`.
+
+The block: a header (byte 0: the run's ``mode``, undecided, in-process taps, or DDS; bytes
+1-3: the streams' want flags) and one slot per stream, each a sequence counter (a seqlock: odd
+while written), a length and the CDR bytes. A reader that meets an odd or changed counter
+takes nothing that tick and gets the sample at the next one.
 """
 from __future__ import annotations
 
 import struct
-import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from multiprocessing import resource_tracker, shared_memory
 from typing import Any
 
 from dz_control.ros.live.tap import LiveTaps
 
-__all__ = ['MIRROR_PERIOD_NS', 'SLOT_BYTES', 'SharedTaps', 'SharedView']
+__all__ = ['SLOT_BYTES', 'SharedTaps', 'SharedView']
 
-#: Most often a stream is copied into the block (ns): 2 ms, 500 Hz, five times the display rate.
-MIRROR_PERIOD_NS = 2_000_000
 #: Room for one message (bytes): a JointState of a dozen names and values is about 400.
 SLOT_BYTES = 4096
 _TOPICS = ('joint_states', 'drive/command', 'controller/analysis')
 _MODES = (None, 'tap', 'dds')
 _HEADER = 8
+_WANT = 1                        # header byte of stream i's want flag: _WANT + i
 _SLOT = 16 + SLOT_BYTES          # seq (u64), length (u32), pad (u32), bytes
 _U64 = struct.Struct('<Q')
 _U32 = struct.Struct('<I')
@@ -53,7 +58,8 @@ def _offset(i: int) -> int:
 
 class SharedTaps(LiveTaps):
     """:class:`~dz_control.ros.live.tap.LiveTaps` that also mirror the streams into a shared
-    block for a view in another process (:class:`SharedView`, by :attr:`name`).
+    block for a view in another process (:class:`SharedView`, by :attr:`name`), one message
+    per request of the view (see the module docstring).
 
     Attributes:
         name: The shared block's name (``SharedView(name)``).
@@ -63,67 +69,77 @@ class SharedTaps(LiveTaps):
         super().__init__()
         self._shm = shared_memory.SharedMemory(create=True, size=_HEADER + len(_TOPICS) * _SLOT)
         self.name = self._shm.name
-        self._buf = self._shm.buf
+        self._buf: memoryview | None = self._shm.buf
         self._buf[:_HEADER] = bytes(_HEADER)
         self._seq = [0] * len(_TOPICS)
-        self._next = [0] * len(_TOPICS)
         self._too_big = 0
 
     def attach(self, plant: Any = None, controller: Any = None) -> None:
         """As :meth:`LiveTaps.attach`, and the taps also mirror into the block."""
         super().attach(plant, controller)
         if self.mode == 'tap':
-            slots = [self.slots[t] for t in _TOPICS]
-            state_put = plant.state_tap
-            encode = slots[0].encode
+            slot = self.slots['joint_states']
+            encode = slot.encode
+            assert encode is not None
 
             def state_tap(stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
                           effort: Sequence[float]) -> None:
-                state_put(stamp_ns, position, velocity, effort)
-                now = time.monotonic_ns()
-                if now >= self._next[0]:
-                    self._mirror(0, encode((stamp_ns, position, velocity, effort)), now)
+                # The hot path, once a step: a tuple, a store, a byte read (see the module
+                # docstring for what the clock read per message of the push design cost).
+                value = slot.value = (stamp_ns, position, velocity, effort)
+                buf = self._buf
+                if buf is not None and buf[_WANT]:
+                    self._mirror(0, encode(value))
 
             plant.state_tap = state_tap
-            controller.command_tap = self._mirroring(1, slots[1].put)
-            controller.analysis_tap = self._mirroring(2, slots[2].put)
-        self._buf[0] = _MODES.index(self.mode)
+            controller.command_tap = self._mirroring(1, self.slots['drive/command'].put)
+            controller.analysis_tap = self._mirroring(2, self.slots['controller/analysis'].put)
+        self._set_mode()
 
     def attach_recorder(self, recorder: Any) -> None:
         """As :meth:`LiveTaps.attach_recorder`, and the taps also mirror into the block."""
         super().attach_recorder(recorder)
-        self._buf[0] = _MODES.index(self.mode)
+        self._set_mode()
 
-    def _recorder_puts(self) -> dict[str, Any]:
+    def _set_mode(self) -> None:
+        if self._buf is not None:
+            self._buf[0] = _MODES.index(self.mode)
+
+    def _recorder_puts(self) -> dict[str, Callable[[bytes], None]]:
         puts = super()._recorder_puts()
         return {topic: self._mirroring(_TOPICS.index(topic), puts[topic]) for topic in puts}
 
-    def _mirroring(self, i: int, put: Any) -> Any:
-        """``put``, then the bytes into slot ``i`` of the block at most every mirror period."""
+    def _mirroring(self, i: int, put: Callable[[bytes], None]) -> Callable[[bytes], None]:
+        """``put``, then the bytes into slot ``i`` of the block when the view wants one."""
+        want = _WANT + i
+
         def put_and_mirror(data: bytes) -> None:
             put(data)
-            now = time.monotonic_ns()
-            if now >= self._next[i]:
-                self._mirror(i, data, now)
+            buf = self._buf
+            if buf is not None and buf[want]:
+                self._mirror(i, data)
         return put_and_mirror
 
-    def _mirror(self, i: int, data: bytes, now_ns: int | None = None) -> None:
+    def _mirror(self, i: int, data: bytes) -> None:
+        """Copy ``data`` into slot ``i`` (seqlock) and lower the stream's want flag."""
+        buf = self._buf
+        if buf is None:
+            return
+        buf[_WANT + i] = 0
         n = len(data)
         if n > SLOT_BYTES:
             self._too_big += 1
             return
         off = _offset(i)
-        buf = self._buf
         seq = self._seq[i] + 1
         _U64.pack_into(buf, off, seq)             # odd: being written
         _U32.pack_into(buf, off + 8, n)
         buf[off + 16:off + 16 + n] = data
         _U64.pack_into(buf, off, seq + 1)         # even: complete
         self._seq[i] = seq + 1
-        self._next[i] = (time.monotonic_ns() if now_ns is None else now_ns) + MIRROR_PERIOD_NS
 
     def flush(self) -> None:
-        """Mirror the newest sample of each stream (the end of a run)."""
+        """Mirror the newest sample of each stream (the end of a run), wanted or not."""
         for i, topic in enumerate(_TOPICS):
             slot = self.slots[topic]
             if slot.value is not None:
@@ -131,8 +147,8 @@ class SharedTaps(LiveTaps):
                 self._mirror(i, value if slot.encode is None else slot.encode(value))
 
     def close(self) -> None:
-        """Release and remove the block (the view has stopped)."""
-        self._buf = None  # type: ignore[assignment] - the memoryview must go first
+        """Release and remove the block (the view has stopped); the taps then mirror nothing."""
+        self._buf = None  # the memoryview must go first
         self._shm.close()
         try:
             self._shm.unlink()
@@ -143,16 +159,19 @@ class SharedTaps(LiveTaps):
 class _SharedSlot:
     """One stream of the block, read as :class:`~dz_control.ros.live.tap.Slot` is."""
 
-    __slots__ = ('_buf', '_off', '_taken')
+    __slots__ = ('_buf', '_off', '_want', '_taken')
 
     def __init__(self, buf: memoryview, i: int) -> None:
         self._buf = buf
         self._off = _offset(i)
+        self._want = _WANT + i
         self._taken = 0
 
     def take(self) -> bytes | None:
-        """The newest sample's CDR bytes if it was not taken yet, else ``None``."""
+        """The newest sample's CDR bytes if it was not taken yet, else ``None``; asks the run
+        for the next message of the stream either way."""
         buf, off = self._buf, self._off
+        buf[self._want] = 1
         seq = _U64.unpack_from(buf, off)[0]
         if seq == self._taken or seq & 1:
             return None

@@ -117,6 +117,9 @@ class LiveTaps:
         self.slots = {'joint_states': Slot(), 'drive/command': Slot(),
                       'controller/analysis': Slot()}
         self.mode: str | None = None
+        self.plant: Any = None     # the in-process plant once attached (its step counter)
+        self._hooks: list[tuple[Any, str]] = []
+        self._parked: list[tuple[Any, str, Any]] | None = None
 
     def attach(self, plant: Any = None, controller: Any = None) -> None:
         """Feed the slots from an in-process plant (``PlantNode``) and controller
@@ -132,7 +135,24 @@ class LiveTaps:
         plant.state_tap = state.put_state
         controller.command_tap = self.slots['drive/command'].put
         controller.analysis_tap = self.slots['controller/analysis'].put
+        self.plant = plant
+        self._hooks = [(plant, 'state_tap'), (controller, 'command_tap'),
+                       (controller, 'analysis_tap')]
         self.mode = 'tap'
+
+    def pause(self, paused: bool) -> None:
+        """Take the taps off the in-process nodes (``True``: the loop runs as without the view,
+        which then has nothing new to show) or put them back (``False``). For ``dz-bench``'s
+        interleaved windows (:mod:`dz_control.tools.bench.live`); safe from another thread (an
+        attribute store each). Does nothing before :meth:`attach` with nodes."""
+        if paused and self._parked is None:
+            self._parked = [(obj, name, getattr(obj, name)) for obj, name in self._hooks]
+            for obj, name, _ in self._parked:
+                setattr(obj, name, None)
+        elif not paused and self._parked is not None:
+            for obj, name, fn in self._parked:
+                setattr(obj, name, fn)
+            self._parked = None
 
     def attach_recorder(self, recorder: Any) -> None:
         """Feed the slots from the run's recorder (``Recorder``) in this process: in realtime

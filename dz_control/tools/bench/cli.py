@@ -52,6 +52,8 @@ from dz_control.ros.probes import (
     recording_once,
 )
 from dz_control.scenario import apply_overrides, load_scenario
+from dz_control.tools.bench.figures import spread
+from dz_control.tools.bench.live_windows import RUN_SIM_S
 from dz_control.tools.bench.live import bench_live, bench_live_realtime
 from dz_control.tools.bench.offline import (
     bench_batch,
@@ -69,14 +71,6 @@ __all__ = ['bench_lockstep', 'bench_realtime', 'bench_recording', 'main', 'sprea
 #: ``--set NODE.PARAM=VALUE`` overrides applied to every benchmarked run.
 _OVERRIDES: list[str] = []
 
-
-def spread(values: Sequence[float]) -> dict[str, float]:
-    """Median, min and max of repeated measurements (``None`` each, ``n`` 0, when there is
-    none: a figure no run gave)."""
-    v = [float(x) for x in values]
-    if not v:
-        return {'median': None, 'min': None, 'max': None, 'n': 0}
-    return {'median': statistics.median(v), 'min': min(v), 'max': max(v), 'n': len(v)}
 
 
 def _pmsm_c4(duration_s: float, clock_mode: str) -> dict[str, dict[str, Any]]:
@@ -354,6 +348,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 results['recording'] = bench_recording(repeats=args.repeats)
             elif name == 'live':  # lockstep with and without dz-live (tools/bench/live.py)
                 results['live'] = bench_live(lambda: _pmsm_c4(args.lockstep_s, 'lockstep'),
+                                             lambda: _pmsm_c4(RUN_SIM_S, 'lockstep'),
                                              args.repeats)
                 # And the realtime on-time ratio with and without it: --repeats pairs of runs
                 # of at most 10 s. Two pairs were too few: on session 10's host, which held the

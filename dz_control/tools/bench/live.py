@@ -20,7 +20,6 @@ from __future__ import annotations
 import gc
 import importlib.util
 import json
-import statistics
 import subprocess
 import sys
 import time
@@ -30,6 +29,8 @@ from typing import Any
 from dz_control.errors import RunError
 from dz_control.ros.compose import run_scenario
 from dz_control.ros.live.beside import SharedTaps, start_beside
+from dz_control.tools.bench.figures import spread
+from dz_control.tools.bench.live_windows import bench_live_windows
 from dz_plant.errors import DriveFault
 
 __all__ = ['LIVE_ON_TIME_DROP', 'LIVE_TARGET_RATIO', 'bench_live', 'bench_live_realtime']
@@ -68,18 +69,41 @@ def _with_client(url: str, run: Callable[[], float]) -> tuple[float, dict[str, i
 
 
 def bench_live(make_sections: Callable[[], dict[str, dict[str, Any]]],
+               make_long: Callable[[], dict[str, dict[str, Any]]],
                repeats: int = 3) -> dict[str, Any]:
-    """Lockstep steps/s without and with the live view and a client (see the module docstring).
+    """Lockstep steps/s with the live view and a client against without.
 
     Args:
-        make_sections: Fresh scenario sections of the benchmarked lockstep run.
-        repeats: Pairs of runs (without then with, and with then without, in turn).
+        make_sections: Fresh scenario sections of the whole-run pairs.
+        repeats: Whole-run pairs (without then with, and with then without, in turn), and
+            toggled runs of the judged figure.
+        make_long: Fresh sections of a lockstep run of
+            :data:`~dz_control.tools.bench.live_windows.RUN_SIM_S` sim seconds (the judged
+            figure's runs).
 
     Returns:
-        ``steps_per_s_without``, ``steps_per_s_with_live``, ``ratio`` (per pair) as median
-        and spread, ``target_ratio``, ``met`` (median ratio at least the target),
-        ``client_messages`` and ``client_msgs_per_s`` (all channels, during the run).
+        ``ratio`` (judged: interleaved windows,
+        :func:`~dz_control.tools.bench.live_windows.bench_live_windows`), ``ratio_aa`` (that
+        method's control), ``ratio_by_run``, ``target_ratio``, ``met`` (median ratio at least
+        the target); ``whole_runs``: the pairs of whole runs (``steps_per_s_without``,
+        ``steps_per_s_with_live``, ``ratio``, ``client_messages``, ``client_msgs_per_s``),
+        kept for what a user sees run to run, too noisy here to judge 5% (see
+        :mod:`~dz_control.tools.bench.live_windows`).
     """
+    windows = bench_live_windows(make_long, _with_client, runs=repeats)
+    ratio = windows['ratio']
+    return {'ratio': ratio, 'ratio_aa': windows['ratio_aa'],
+            'ratio_by_run': windows['ratio_by_run'], 'window_s': windows['window_s'],
+            'run_sim_s': windows['run_sim_s'], 'target_ratio': LIVE_TARGET_RATIO,
+            'met': ratio['median'] is not None and ratio['median'] >= LIVE_TARGET_RATIO,
+            'client_messages': windows['client_messages'],
+            'whole_runs': _whole_run_pairs(make_sections, repeats)}
+
+
+def _whole_run_pairs(make_sections: Callable[[], dict[str, dict[str, Any]]],
+                     repeats: int) -> dict[str, Any]:
+    """Pairs of whole lockstep runs, without and with the view (the first figure of issue 16;
+    see :func:`bench_live`)."""
     without, with_live, ratios, counts, rates = [], [], [], [], []
     for i in range(repeats):
         # A finished run's ROS context and nodes are freed only by the cycle collector; until
@@ -101,11 +125,9 @@ def bench_live(make_sections: Callable[[], dict[str, dict[str, Any]]],
         ratios.append(live / base)
         counts.append(float(got.get('messages', 0)))
         rates.append(got.get('in_window', 0) / wall if wall > 0 else 0.0)
-    ratio = _spread(ratios)
-    return {'steps_per_s_without': _spread(without), 'steps_per_s_with_live': _spread(with_live),
-            'ratio': ratio, 'target_ratio': LIVE_TARGET_RATIO,
-            'met': ratio['median'] >= LIVE_TARGET_RATIO,
-            'client_messages': _spread(counts), 'client_msgs_per_s': _spread(rates)}
+    return {'steps_per_s_without': spread(without), 'steps_per_s_with_live': spread(with_live),
+            'ratio': spread(ratios), 'client_messages': spread(counts),
+            'client_msgs_per_s': spread(rates)}
 
 
 def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
@@ -156,17 +178,17 @@ def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
         with_live += [] if live is None else [live]
         if base is not None and live is not None:
             deltas.append(live - base)
-    delta = _spread(deltas)
+    delta = spread(deltas)
     # Unchanged: the pairs' median difference within the drop, and no run more faulted with
     # the view than without (a faulted run gives no ratio, so its pair gives no difference:
     # counted apart, a fault with the view would otherwise leave the figure unharmed).
     met = (None if delta['median'] is None
            else delta['median'] >= -LIVE_ON_TIME_DROP and faults_with_live <= faults_without)
-    return {'on_time_without': _spread(without), 'on_time_with_live': _spread(with_live),
+    return {'on_time_without': spread(without), 'on_time_with_live': spread(with_live),
             'on_time_delta': delta, 'faults': faults_without + faults_with_live,
             'faults_without': faults_without, 'faults_with_live': faults_with_live,
             'target_delta': -LIVE_ON_TIME_DROP, 'met': met, 'failures': failures,
-            'client_messages': _spread(messages)}
+            'client_messages': spread(messages)}
 
 
 def _steps_per_s(summary: dict[str, Any]) -> float:
@@ -211,12 +233,3 @@ def _live_run(make_sections: Callable[[], dict[str, dict[str, Any]]],
     finally:
         halt()
         gc.collect()
-
-
-def _spread(values: list[float]) -> dict[str, Any]:
-    """Median, min and max, as every dz-bench figure (``cli.spread``, which imports this
-    module, so it is not imported back); ``None`` each, ``n`` 0, when there is none."""
-    if not values:
-        return {'median': None, 'min': None, 'max': None, 'n': 0}
-    return {'median': statistics.median(values), 'min': min(values), 'max': max(values),
-            'n': len(values)}
