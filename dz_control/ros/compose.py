@@ -362,7 +362,8 @@ def run_scenario(scenario: str, sections: dict[str, dict[str, Any]], *,
             spinner = DirectSpinner(executor, hot_subscriptions(
                 nodes, ('joint_states', 'drive/command', 'controller/analysis', 'clock')),
                 nap_s=REALTIME_NAP_S if realtime else 0.0,
-                pollers=[feed.poll] if feed is not None else [])
+                pollers=[feed.poll] if feed is not None else [],
+                housekeepers=[taps.rearm] if taps is not None else [])
 
             def progress_now() -> int:
                 return plant.sim.step_index if plant is not None else len(stamps)

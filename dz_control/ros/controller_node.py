@@ -159,6 +159,11 @@ class ControllerNode(ControllerStatus, SchemaNode):
         #: each analysis message's CDR bytes as they are published.
         self.command_tap: Callable[[bytes], None] | None = None
         self.analysis_tap: Callable[[bytes], None] | None = None
+        # The last command and analysis sample sent (CDR), for the live view's last frame:
+        # a store each, where a tap called every step cost the lockstep loop 2-3% of its
+        # steps/s (dz_control/ros/live/shared.py).
+        self.last_command: bytes | None = None
+        self.last_analysis: bytes | None = None
         #: Realtime: the rings dz-run's recorder reads this process's commands and analysis
         #: from (``record_ring_*``; dz_plant/record_ring.py), instead of DDS deliveries. They
         #: are fed through the taps: a realtime controller has no live view in its process.
@@ -292,6 +297,7 @@ class ControllerNode(ControllerStatus, SchemaNode):
         data = self._analysis_layout.encode(
             ns, position=[out[2], out[3], out[4], out[1], out[0], *out[5:]])
         self._analysis_pub.publish(data)
+        self.last_analysis = data
         if self.analysis_sink is not None:
             self.analysis_sink(data)
         if self.analysis_tap is not None:
@@ -303,6 +309,7 @@ class ControllerNode(ControllerStatus, SchemaNode):
         if self.link is not None:
             self.link.send(command)
         self._cmd_pub.publish(command)
+        self.last_command = command
         if self.command_tap is not None:
             self.command_tap(command)
 

@@ -121,6 +121,9 @@ class DirectSpinner:
         wait: Called as ``wait(timeout_ns)`` to block instead of the subscriptions' wait set
             (the realtime controller on the loop link, dz_plant/loop_link.py: its states
             come through a pipe, and its pollers read it).
+        housekeepers: Called at each housekeeping turn, in this thread, before the executor's
+            turn (the live view's taps re-arm there: :meth:`~dz_control.ros.live.shared.
+            SharedTaps.rearm`).
         only_when_ready: Each housekeeping turn, call the due timers' callbacks directly and
             give the executor a turn only when a service has a request (:func:`due_timers`,
             :func:`services_ready`); timer callbacks must then take no argument. For the realtime
@@ -133,8 +136,10 @@ class DirectSpinner:
                  housekeeping_s: float = 0.01, idle_after_s: float = 2e-3,
                  nap_s: float = 0.0, pollers: Sequence[Callable[[], int]] = (),
                  wait: Callable[[int], Any] | None = None,
-                 only_when_ready: bool = False) -> None:
+                 only_when_ready: bool = False,
+                 housekeepers: Sequence[Callable[[], None]] = ()) -> None:
         self.pollers = list(pollers)
+        self.housekeepers = list(housekeepers)
         self.only_when_ready = only_when_ready
         self.turns = 0   # executor turns given
         self._ready_waitsets: dict[int, Any] = {}
@@ -217,6 +222,8 @@ class DirectSpinner:
             if not self.nap_s and now - last_activity >= self.idle_after_ns:
                 self._block(max(0, min(next_house - now, 1_000_000)))
             if now >= next_house:
+                for keep in self.housekeepers:
+                    keep()
                 if self.only_when_ready:
                     self._serve_ready()
                 else:

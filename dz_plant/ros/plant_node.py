@@ -89,6 +89,7 @@ from dz_plant.ros.qos import (
     FAULT_QOS,
     STATE_QOS,
     ns_to_stamp,
+    stamp_to_ns,
 )
 from dz_plant.ros.lockstep_loop import LockstepLoop
 from dz_plant.ros.realtime_loop import RealtimeLoop
@@ -281,6 +282,17 @@ class PlantNode(LockstepLoop, RealtimeLoop, PlantStatus, SchemaNode):
                     self.record_ring.write(data, wall)   # the bag's log time: the publish time
         if self.state_tap is not None:  # the live view beside (dz_control.ros.live.tap)
             self.state_tap(stamp, position, velocity, effort)
+
+    def published_state(self) -> tuple[int, Any, Any, Any] | None:
+        """The last joint state published in lockstep, as ``(stamp ns, positions, velocities,
+        efforts)`` (rad or m, rad/s or m/s, N m or N; one per joint), read from the message the
+        plant reuses each step; ``None`` before the first or in realtime. For the live view's
+        last frame (:meth:`dz_control.ros.live.shared.SharedTaps.flush`)."""
+        msg = self._msg
+        if not self.lockstep or not len(msg.position):
+            return None
+        return (stamp_to_ns(msg.header.stamp), list(msg.position), list(msg.velocity),
+                list(msg.effort))
 
     def publish_for_others(self) -> None:
         """On the link with a record ring: publish the state last sent to the controller on

@@ -12,17 +12,35 @@ from dz_plant.ros.cdr import JointStateLayout
 
 
 class _Plant:
+    """What the taps use of a lockstep ``PlantNode``: it calls ``state_tap`` as it publishes."""
     joint_names = ['motor']
     state_tap = None
+    last = None
+
+    def publish(self, stamp_ns: int, position: float) -> None:
+        self.last = (stamp_ns, [position], [0.5], [0.0])
+        if self.state_tap is not None:
+            self.state_tap(*self.last)
+
+    def published_state(self):
+        return self.last
 
 
 class _Controller:
+    """What the taps use of a ``ControllerNode``."""
     command_tap = analysis_tap = None
+    last_command = last_analysis = None
+
+    def send(self, command: bytes) -> None:
+        self.last_command = command
+        if self.command_tap is not None:
+            self.command_tap(command)
 
 
-def test_mirror_is_pulled_read_once_and_flushed_to_the_newest():
-    """The run copies a stream into the block only after the view asked (its take), the
-    first message after that, once; the end of the run mirrors the newest of each."""
+def test_taps_are_armed_on_request_copy_one_message_and_flush_the_newest():
+    """In-process nodes carry no tap until the view asks (its take) and the loop's
+    housekeeping re-arms (rearm); the one-shot tap copies the next message into the block and
+    takes itself off; the end of the run mirrors the nodes' newest of each stream."""
     taps = SharedTaps()
     view = SharedView(taps.name)
     try:
@@ -34,21 +52,28 @@ def test_mirror_is_pulled_read_once_and_flushed_to_the_newest():
         cmd = JointStateLayout(['motor'], 0, 0, 1)
 
         def publish(k: int) -> None:
-            plant.state_tap(k * 500_000, [0.001 * k], [0.5], [0.0])
-            controller.command_tap(cmd.encode(k * 500_000, effort=(0.01 * k,)))
+            plant.publish(k * 500_000, 0.001 * k)
+            controller.send(cmd.encode(k * 500_000, effort=(0.01 * k,)))
 
-        for k in range(1000):   # nobody asked yet: nothing is copied
+        taps.rearm()   # nobody asked yet: nothing is armed, nothing copied
+        assert (plant.state_tap, controller.command_tap, controller.analysis_tap) == (None,) * 3
+        for k in range(1000):
             publish(k)
         assert taps._seq == [0, 0, 0]
         assert view.slots['joint_states'].take() is None   # asks for the next one
+        assert plant.state_tap is None                      # armed only by the loop's turn
+        taps.rearm()
+        assert plant.state_tap is not None and controller.command_tap is None
         for k in range(1000, 2000):
             publish(k)
-        assert taps._seq[0] == 2   # one copy: the first state after the ask
+        assert plant.state_tap is None   # one shot
+        assert taps._seq[0] == 2         # one copy: the first state after the arming
         assert view.slots['joint_states'].take() == layout.encode(
             1000 * 500_000, [0.001 * 1000], [0.5], [0.0])
-        assert view.slots['drive/command'].take() is None   # never asked for
+        assert view.slots['drive/command'].take() is None   # asks now
+        taps.rearm()
         publish(2000)
-        assert taps._seq[:2] == [4, 2]   # the state asked again at its take; the command now
+        assert taps._seq[:2] == [4, 2]
         assert view.slots['joint_states'].take() == layout.encode(
             2000 * 500_000, [0.001 * 2000], [0.5], [0.0])
         publish(2001)
@@ -58,27 +83,32 @@ def test_mirror_is_pulled_read_once_and_flushed_to_the_newest():
         assert view.slots['drive/command'].take() == cmd.encode(2001 * 500_000,
                                                                 effort=(0.01 * 2001,))
         assert view.slots['controller/analysis'].take() is None   # nothing published
-        # The in-process slots still hold the newest too (the thread view reads those).
-        assert taps.slots['drive/command'].take() == cmd.encode(2001 * 500_000,
-                                                                effort=(0.01 * 2001,))
     finally:
         view.close()
         taps.close()
 
 
-def test_paused_taps_leave_the_nodes_as_without_the_view():
+def test_paused_taps_are_not_rearmed_and_come_back_as_they_were():
     taps = SharedTaps()
+    view = SharedView(taps.name)
     try:
         plant, controller = _Plant(), _Controller()
         taps.attach(plant, controller)
-        hooks = (plant.state_tap, controller.command_tap, controller.analysis_tap)
-        assert None not in hooks and taps.plant is plant
+        assert taps.plant is plant
+        for slot in view.slots.values():
+            slot.take()   # the view wants every stream
+        taps.rearm()
+        armed = (plant.state_tap, controller.command_tap, controller.analysis_tap)
+        assert None not in armed
         taps.pause(True)
         assert (plant.state_tap, controller.command_tap, controller.analysis_tap) == (None,) * 3
+        taps.rearm()       # paused: the loop's turn arms nothing
         taps.pause(True)   # twice: still parked, not lost
+        assert plant.state_tap is None
         taps.pause(False)
-        assert (plant.state_tap, controller.command_tap, controller.analysis_tap) == hooks
+        assert (plant.state_tap, controller.command_tap, controller.analysis_tap) == armed
     finally:
+        view.close()
         taps.close()
 
 

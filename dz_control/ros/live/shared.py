@@ -9,21 +9,31 @@ shared with the loop's only thread was the suspect. Here the view runs in its ow
 (its own interpreter, on the other core) and the loop's thread only copies a message into a
 shared block when the view asks for one:
 
-* :class:`SharedTaps` (the run's side) keeps :class:`~dz_control.ros.live.tap.LiveTaps`'
-  in-process slots and, per stream, copies the next message into the block after the view
-  raised that stream's *want* flag (pull): a byte read per message, a copy of the bytes (and
-  for the state its encoding) once per display tick. :meth:`SharedTaps.flush` mirrors the
-  newest of each at the end, so the last sample of a run is what the viewer ends on.
 * :class:`SharedView` (the view's side) reads the block with the same interface as
   ``LiveTaps`` (``mode``, ``slots[topic].take()``), each sample once, and raises the stream's
-  want flag at every take.
+  *want* flag at every take (pull).
+* :class:`SharedTaps` (the run's side). With the in-process nodes of a lockstep run the nodes
+  carry no tap at all between requests: at each housekeeping turn of the loop (every 10 ms,
+  the display period) :meth:`SharedTaps.rearm` hangs a one-shot tap on each node whose stream
+  is wanted; it copies the next message into the block (for the state, its encoding) and
+  takes itself off. Fed by dz-run's recorder (realtime, a process apart from the loop), each
+  message costs the recorder a byte read and the wanted one a copy. :meth:`SharedTaps.flush`
+  mirrors the newest of each at the end (the nodes keep their last: ``published_state``,
+  ``last_command``, ``last_analysis``), so the last sample of a run is what the viewer ends
+  on. A sample shown is the first after the view's previous tick, at most one display period
+  old.
 
-Why pull: the first design copied each stream at most every 2 ms (push, 500 Hz), deciding by a
-clock read per message. Measured with ``dz-bench``'s interleaved windows (the taps taken off
-and put back every 0.1 s within one lockstep run, no view process, 2026-12-25): lockstep
-steps/s with the push taps on were 0.947 and 0.953 of those with them off, against 0.987 for
-the in-process slots alone; the view process and its client added nothing measurable (0.956
-and 0.944 with both). The pull figures are in :data:`~dz_control.ros.live.tap.MEASURED`.
+Why, measured with ``dz-bench``'s interleaved windows (the taps taken off and put back every
+0.1 s within one lockstep run, :mod:`~dz_control.tools.bench.live_windows`; 2026-12-25), as
+steps/s with the taps over steps/s without:
+
+* push, the first design (each stream copied at most every 2 ms, decided by a clock read per
+  message): 0.947 and 0.953 with no view process; 0.956 and 0.944 with the view and a client;
+* pull with a tap on every message (a byte read each): 0.967 and 0.971 without the view
+  process; in-process slots alone, no copy at all: 0.975-0.987; with the view, dz-bench
+  0.958 (three runs 0.955-0.960; its A/A control 1.003);
+* armed one-shot taps (this design), with the view and a client: 0.9985 (three runs
+  0.995-1.009; A/A 1.004). A Python call per message, not the copies, was the cost.
 
 The block: a header (byte 0: the run's ``mode``, undecided, in-process taps, or DDS; bytes
 1-3: the streams' want flags) and one slot per stream, each a sequence counter (a seqlock: odd
@@ -73,28 +83,48 @@ class SharedTaps(LiveTaps):
         self._buf[:_HEADER] = bytes(_HEADER)
         self._seq = [0] * len(_TOPICS)
         self._too_big = 0
+        self._armed: list[tuple[Any, str, Callable[..., None]]] = []
+        self._controller: Any = None
+        self._encode: Callable[[Any], bytes] | None = None
 
     def attach(self, plant: Any = None, controller: Any = None) -> None:
-        """As :meth:`LiveTaps.attach`, and the taps also mirror into the block."""
+        """As :meth:`LiveTaps.attach`, but armed on request: the in-process nodes carry no tap
+        until the view wants a sample; :meth:`rearm` (the loop's housekeeping turn) then
+        hangs a one-shot tap on the node, which copies the next message into the block and
+        takes itself off. Between requests the loop runs exactly as without the view."""
         super().attach(plant, controller)
         if self.mode == 'tap':
-            slot = self.slots['joint_states']
-            encode = slot.encode
-            assert encode is not None
-
-            def state_tap(stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
-                          effort: Sequence[float]) -> None:
-                # The hot path, once a step: a tuple, a store, a byte read (see the module
-                # docstring for what the clock read per message of the push design cost).
-                value = slot.value = (stamp_ns, position, velocity, effort)
-                buf = self._buf
-                if buf is not None and buf[_WANT]:
-                    self._mirror(0, encode(value))
-
-            plant.state_tap = state_tap
-            controller.command_tap = self._mirroring(1, self.slots['drive/command'].put)
-            controller.analysis_tap = self._mirroring(2, self.slots['controller/analysis'].put)
+            self._controller = controller
+            self._encode = self.slots['joint_states'].encode
+            self._armed = [(plant, 'state_tap', self._state_once),
+                           (controller, 'command_tap', self._command_once),
+                           (controller, 'analysis_tap', self._analysis_once)]
+            for obj, name, _ in self._armed:
+                setattr(obj, name, None)
         self._set_mode()
+
+    def rearm(self) -> None:
+        """Hang a one-shot tap on each in-process node whose stream the view wants (called by
+        the loop's thread every 10 ms, the display period; not while :meth:`pause` d)."""
+        buf = self._buf
+        if buf is None or self._parked is not None:
+            return
+        for i, (obj, name, once) in enumerate(self._armed):
+            if buf[_WANT + i] and getattr(obj, name) is None:
+                setattr(obj, name, once)
+
+    def _state_once(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+                    effort: Sequence[float]) -> None:
+        self.plant.state_tap = None
+        self._mirror(0, self._encode((stamp_ns, position, velocity, effort)))
+
+    def _command_once(self, data: bytes) -> None:
+        self._controller.command_tap = None
+        self._mirror(1, data)
+
+    def _analysis_once(self, data: bytes) -> None:
+        self._controller.analysis_tap = None
+        self._mirror(2, data)
 
     def attach_recorder(self, recorder: Any) -> None:
         """As :meth:`LiveTaps.attach_recorder`, and the taps also mirror into the block."""
@@ -139,12 +169,18 @@ class SharedTaps(LiveTaps):
         self._seq[i] = seq + 1
 
     def flush(self) -> None:
-        """Mirror the newest sample of each stream (the end of a run), wanted or not."""
-        for i, topic in enumerate(_TOPICS):
-            slot = self.slots[topic]
-            if slot.value is not None:
-                value = slot.value
-                self._mirror(i, value if slot.encode is None else slot.encode(value))
+        """Mirror the newest sample of each stream (the end of a run), wanted or not: the
+        in-process nodes' last (:meth:`~dz_plant.ros.plant_node.PlantNode.published_state`,
+        the controller's ``last_command`` / ``last_analysis``), or the recorder's."""
+        if self._armed:
+            state = self.plant.published_state()
+            newest = [None if state is None else self._encode(state),
+                      self._controller.last_command, self._controller.last_analysis]
+        else:
+            newest = [self.slots[t].value for t in _TOPICS]
+        for i, data in enumerate(newest):
+            if data is not None:
+                self._mirror(i, data)
 
     def close(self) -> None:
         """Release and remove the block (the view has stopped); the taps then mirror nothing."""

@@ -62,6 +62,13 @@ MEASURED = {
                              'steps/s, with 14,086 [12,897, 15,832]; client 126 msgs/s)',
                              '0.923 [0.754, 1.131] (5 pairs; without 11,931 [10,587, 13,381],'
                              ' with 12,040 [7,981, 12,649]; client 140 msgs/s)'],
+    # Whole-run pairs cannot judge 5% on this guest: identical runs without any view made
+    # 11,067-20,967 steps/s, A/A pairs 0.69-1.35 (2026-12-25). dz-bench now judges interleaved
+    # windows of one run (dz_control/tools/bench/live_windows.py), median [runs' medians]:
+    'ratio_windows': {'push (2 ms), view + client': '0.956, 0.944 (two runs)',
+                      'pull, a tap per message, view + client': '0.958 [0.955, 0.960]',
+                      'armed one-shot taps, view + client': '0.9985 [0.995, 1.009]',
+                      'A/A control': '1.003, 1.004'},
 }
 
 
@@ -172,6 +179,11 @@ class LiveTaps:
     def _recorder_puts(self) -> dict[str, Callable[[bytes], None]]:
         """Relative topic -> what the recorder calls with each message's bytes."""
         return {topic: slot.put for topic, slot in self.slots.items()}
+
+    def rearm(self) -> None:
+        """Called by the loop's thread at each housekeeping turn (every 10 ms): nothing to do
+        here (these slots take every message; see
+        :meth:`~dz_control.ros.live.shared.SharedTaps.rearm`)."""
 
     def flush(self) -> None:
         """The run ended (the in-process view reads the slots themselves: nothing to do; see
