@@ -28,7 +28,7 @@ def fake_runs(monkeypatch: pytest.MonkeyPatch) -> list[str]:
                 raise DriveFault('following error |e| = 0.2 > 0.05')
         ratio = 0.9985 if kind == 'live' else 0.9990
         return type('R', (), {'summary': {'realtime': {'on_time_ratio': ratio},
-                                          'steps_per_s': 1.0}})()
+                                          'steps_per_s': 1.0}, 'failure': None})()
 
     monkeypatch.setattr(live, 'run_scenario', run_scenario)
     monkeypatch.setattr(live, 'SharedTaps', lambda: object())
@@ -58,14 +58,16 @@ def test_realtime_pairs_meet_the_target_within_the_drop_and_no_extra_fault(fake_
                                                                            monkeypatch):
     def run_scenario(name: str, sections: dict[str, Any], taps: Any = None) -> Any:
         ratio = 0.9985 if taps is not None else 0.9990  # a drop of 0.0005, no fault
-        return type('R', (), {'summary': {'realtime': {'on_time_ratio': ratio}}})()
+        return type('R', (), {'summary': {'realtime': {'on_time_ratio': ratio}},
+                              'failure': None})()
     monkeypatch.setattr(live, 'run_scenario', run_scenario)
     out = live.bench_live_realtime(lambda: {}, repeats=2)
     assert out['met'] is True and out['target_delta'] == -live.LIVE_ON_TIME_DROP
 
     def costly(name: str, sections: dict[str, Any], taps: Any = None) -> Any:
         ratio = 0.9960 if taps is not None else 0.9990  # a drop of 0.003: beyond 0.002
-        return type('R', (), {'summary': {'realtime': {'on_time_ratio': ratio}}})()
+        return type('R', (), {'summary': {'realtime': {'on_time_ratio': ratio}},
+                              'failure': None})()
     monkeypatch.setattr(live, 'run_scenario', costly)
     assert live.bench_live_realtime(lambda: {}, repeats=2)['met'] is False
 
@@ -79,3 +81,17 @@ def test_no_ratio_at_all_is_null_not_nan(fake_runs, monkeypatch):
                                                            'max': None, 'n': 0}
     assert out['met'] is None  # no difference measured: neither met nor missed
     json.dumps(out, allow_nan=False)
+
+
+def test_a_run_that_faulted_after_sample_0_is_a_fault_not_a_ratio(fake_runs, monkeypatch):
+    """run_scenario returns a run that faulted after sample 0 with its summary and
+    ``failure``: its ratio (of the ticks before the fault) must not be counted."""
+    def faults_after_start(name: str, sections: dict[str, Any], taps: Any = None) -> Any:
+        failure = DriveFault('following error') if taps is not None else None
+        return type('R', (), {'summary': {'realtime': {'on_time_ratio': 0.996}},
+                              'failure': failure})()
+    monkeypatch.setattr(live, 'run_scenario', faults_after_start)
+    out = live.bench_live_realtime(lambda: {}, repeats=2)
+    assert (out['faults_without'], out['faults_with_live']) == (0, 2)
+    # No pair gave a difference, but only the view's runs faulted: missed, not undecided.
+    assert out['on_time_with_live']['n'] == 0 and out['met'] is False

@@ -182,8 +182,9 @@ def bench_live_realtime(make_sections: Callable[[], dict[str, dict[str, Any]]],
     # Unchanged: the pairs' median difference within the drop, and no run more faulted with
     # the view than without (a faulted run gives no ratio, so its pair gives no difference:
     # counted apart, a fault with the view would otherwise leave the figure unharmed).
-    met = (None if delta['median'] is None
-           else delta['median'] >= -LIVE_ON_TIME_DROP and faults_with_live <= faults_without)
+    met = (False if faults_with_live > faults_without
+           else None if delta['median'] is None
+           else delta['median'] >= -LIVE_ON_TIME_DROP)
     return {'on_time_without': spread(without), 'on_time_with_live': spread(with_live),
             'on_time_delta': delta, 'faults': faults_without + faults_with_live,
             'faults_without': faults_without, 'faults_with_live': faults_with_live,
@@ -212,11 +213,21 @@ def _faulted_none(run: Callable[[], float], failures: list[dict[str, str]],
         return None
 
 
+def summary_of(result: Any) -> dict[str, Any]:
+    """A run's summary, or the drive fault it ended in raised: ``run_scenario`` returns a run
+    that faulted after sample 0 with its summary (and ``failure``), and an on-time ratio of
+    the samples before the fault is no figure of the loop (one such run, 515 ticks, was
+    counted as 0.996). A realtime run that did not hold keeps its ratio: that is the figure."""
+    if isinstance(result.failure, DriveFault):
+        raise result.failure
+    return result.summary
+
+
 def _plain_run(make_sections: Callable[[], dict[str, dict[str, Any]]],
                figure: Callable[[dict[str, Any]], float] = _steps_per_s) -> float:
     """The figure (default steps/s) of one run without the view."""
     gc.collect()
-    return figure(run_scenario('pmsm', make_sections()).summary)
+    return figure(summary_of(run_scenario('pmsm', make_sections())))
 
 
 def _live_run(make_sections: Callable[[], dict[str, dict[str, Any]]],
@@ -228,8 +239,8 @@ def _live_run(make_sections: Callable[[], dict[str, dict[str, Any]]],
     taps = SharedTaps()
     halt, url = start_beside(0, 'pmsm', announce=False, taps=taps)
     try:
-        return _with_client(url, lambda: figure(run_scenario(
-            'pmsm', make_sections(), taps=taps).summary))
+        return _with_client(url, lambda: figure(summary_of(run_scenario(
+            'pmsm', make_sections(), taps=taps))))
     finally:
         halt()
         gc.collect()

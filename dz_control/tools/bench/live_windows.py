@@ -94,7 +94,7 @@ def _windowed_run(make_sections: Callable[[], dict[str, dict[str, Any]]],
     thread.start()
     try:
         _, got, _ = with_client(url, lambda: float(run_scenario(
-            'pmsm', make_sections(), taps=taps).summary['steps_per_s']))
+            'pmsm', make_sections(), taps=taps).summary['steps_per_s']))   # lockstep: no fault
     finally:
         stop.set()
         thread.join()
