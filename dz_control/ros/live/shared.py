@@ -105,7 +105,8 @@ class SharedTaps(LiveTaps):
 
     def rearm(self) -> None:
         """Hang a one-shot tap on each in-process node whose stream the view wants (called by
-        the loop's thread every 10 ms, the display period; not while :meth:`pause` d)."""
+        the loop's thread every 10 ms, the display period); nothing while paused
+        (:meth:`pause`)."""
         buf = self._buf
         if buf is None or self._parked is not None:
             return
