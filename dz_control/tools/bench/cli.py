@@ -14,8 +14,9 @@ Every figure is the median over ``--repeats`` runs in this one invocation, with 
 * ``offline``: the pure core without ROS (:mod:`dz_control.tools.bench.offline`).
 * ``recording``: a recorder process against three JointState topics at increasing rates: the
   highest total rate with zero loss, and the offline write rate of the bag writer.
-* ``live``: lockstep steps/s with the live view and a Foxglove client against without
-  (:mod:`dz_control.tools.bench.live`).
+* ``live``: lockstep steps/s with the live view and a Foxglove client against without, judged
+  in interleaved windows of one run (:mod:`dz_control.tools.bench.live_windows`), and the
+  realtime on-time ratio with and without it (:mod:`dz_control.tools.bench.live`).
 
 ``dz-bench --json bench.json`` writes all of it; a table is printed.
 """
