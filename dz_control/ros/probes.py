@@ -48,7 +48,9 @@ def realtime_once(sections: dict[str, dict[str, Any]], workdir: Path,
                   hog: bool = False) -> dict[str, Any]:
     """One recorded realtime run through dz-run's composition (:func:`run_scenario`), as a
     user runs it: the figures of its ``realtime`` object, its tracking RMSE, its outcome
-    (``held``, ``not_held`` or ``fault``) and whether its counters agree with its bag.
+    (``held``, ``not_held``, ``fault``, or ``no_start``: the loop could not start, e.g.
+    ``plant/reset`` unanswered, with why in ``fault``) and whether its counters agree with its
+    bag. A run that could not start no longer ends the whole bench (it did, session 14).
 
     Args:
         hog: Run a one-core CPU hog beside it.
@@ -59,6 +61,8 @@ def realtime_once(sections: dict[str, dict[str, Any]], workdir: Path,
         result = run_scenario('pmsm', sections, out_dir=bag, record=True)
     except DriveFault as err:  # faulted while streaming, before sample 0
         return {'outcome': 'fault', 'fault': str(err)}
+    except RunError as err:    # never started: the other runs still give their figures
+        return {'outcome': 'no_start', 'fault': str(err)}
     finally:
         if hog_proc is not None:
             hog_proc.kill()

@@ -42,8 +42,8 @@ def test_dz_bench_writes_every_figure(tmp_path):
     assert set(rt['cpu_percent']) >= {'plant', 'controller', 'plant_plus_controller'}
     # Beside a CPU hog a run holds or faults with its code; it never diverges silently.
     for run in rt['under_cpu_hog']:
-        assert run['outcome'] in ('held', 'not_held', 'fault'), run
-        if run['outcome'] != 'fault':
+        assert run['outcome'] in ('held', 'not_held', 'fault', 'no_start'), run
+        if run['outcome'] not in ('fault', 'no_start'):
             assert run['bag_consistent'], run
     live_rt = figures['live']['realtime']
     assert {'on_time_without', 'on_time_with_live', 'on_time_delta', 'faults'} <= set(live_rt)
