@@ -90,7 +90,7 @@ def bench_live(make_sections: Callable[[], dict[str, dict[str, Any]]],
         kept for what a user sees run to run, too noisy here to judge 5% (see
         :mod:`~dz_control.tools.bench.live_windows`).
     """
-    windows = bench_live_windows(make_long, _with_client, runs=repeats)
+    windows = bench_live_windows(make_long, _live_run, runs=repeats)
     ratio = windows['ratio']
     return {'ratio': ratio, 'ratio_aa': windows['ratio_aa'],
             'ratio_by_run': windows['ratio_by_run'], 'window_s': windows['window_s'],
@@ -232,15 +232,21 @@ def _plain_run(make_sections: Callable[[], dict[str, dict[str, Any]]],
 
 def _live_run(make_sections: Callable[[], dict[str, dict[str, Any]]],
               figure: Callable[[dict[str, Any]], float] = _steps_per_s,
+              watch: Callable[[SharedTaps], Callable[[], None]] | None = None,
               ) -> tuple[float, dict[str, Any], float]:
     """The figure (default steps/s) of one run with the view beside it and a client
-    connected, what the client got, and its wall time."""
+    connected, what the client got, and its wall time. ``watch(taps)``, given, is started
+    with the view and returns what stops it, called when the run ends (the interleaved
+    windows' toggler, :mod:`~dz_control.tools.bench.live_windows`)."""
     gc.collect()
     taps = SharedTaps()
     halt, url = start_beside(0, 'pmsm', announce=False, taps=taps)
+    unwatch = watch(taps) if watch is not None else None
     try:
         return _with_client(url, lambda: figure(summary_of(run_scenario(
             'pmsm', make_sections(), taps=taps))))
     finally:
+        if unwatch is not None:
+            unwatch()
         halt()
         gc.collect()

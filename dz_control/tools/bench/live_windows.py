@@ -20,18 +20,16 @@ runs: 0.998, 1.021, 1.002, 0.997, 1.003).
 """
 from __future__ import annotations
 
-import gc
 import statistics
 import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
-from dz_control.ros.compose import run_scenario
-from dz_control.ros.live.beside import SharedTaps, start_beside
+from dz_control.ros.live.shared import SharedTaps
 from dz_control.tools.bench.figures import spread
 
-__all__ = ['RUN_SIM_S', 'WINDOW_S', 'Window', 'bench_live_windows', 'window_ratios']
+__all__ = ['RUN_SIM_S', 'WINDOW_S', 'LiveRun', 'Window', 'bench_live_windows', 'window_ratios']
 
 #: Window length (wall s): 2,000 lockstep steps at 20,000 steps/s, shorter than the host's
 #: speed phases (0.2-1 s).
@@ -62,57 +60,54 @@ def window_ratios(windows: list[Window]) -> list[float]:
     return out
 
 
-def _windowed_run(make_sections: Callable[[], dict[str, dict[str, Any]]],
-                  with_client: Callable[[str, Callable[[], float]], tuple[float, dict[str, int],
-                                                                           float]],
-                  toggle: bool, window_s: float = WINDOW_S) -> tuple[list[Window], dict[str, int]]:
+#: One run with the view and a client: ``live_run(make_sections, watch=...)`` gives the run's
+#: figure, what the client got and the wall time (``live._live_run``).
+LiveRun = Callable[..., tuple[float, dict[str, Any], float]]
+
+
+def _windowed_run(make_sections: Callable[[], dict[str, dict[str, Any]]], live_run: LiveRun,
+                  toggle: bool, window_s: float = WINDOW_S) -> tuple[list[Window], dict[str, Any]]:
     """One lockstep run with the view and a client; its windows (the first and the last,
     partial, left out) and what the client got. ``toggle=False``: the A/A control."""
-    gc.collect()
-    taps = SharedTaps()
-    halt, url = start_beside(0, 'pmsm', announce=False, taps=taps)
     windows: list[Window] = []
     stop = threading.Event()
 
-    def toggler() -> None:
-        while not stop.is_set() and (taps.plant is None or taps.plant.sim.step_index < 10):
-            time.sleep(0.005)   # the loop has not started: nothing to time yet
-        if stop.is_set():
-            return
-        sim = taps.plant.sim
-        on = True
-        t0, s0 = time.monotonic(), sim.step_index
-        while not stop.wait(window_s):
-            t1, s1 = time.monotonic(), sim.step_index
-            windows.append((on, s1 - s0, t1 - t0))
-            on = not on
-            if toggle:
-                taps.pause(not on)
-            t0, s0 = t1, s1
+    def watch(taps: SharedTaps) -> Callable[[], None]:
+        def toggler() -> None:
+            while not stop.is_set() and (taps.plant is None or taps.plant.sim.step_index < 10):
+                time.sleep(0.005)   # the loop has not started: nothing to time yet
+            if stop.is_set():
+                return
+            sim = taps.plant.sim
+            on = True
+            t0, s0 = time.monotonic(), sim.step_index
+            while not stop.wait(window_s):
+                t1, s1 = time.monotonic(), sim.step_index
+                windows.append((on, s1 - s0, t1 - t0))
+                on = not on
+                if toggle:
+                    taps.pause(not on)
+                t0, s0 = t1, s1
 
-    thread = threading.Thread(target=toggler, name='bench-windows', daemon=True)
-    thread.start()
-    try:
-        _, got, _ = with_client(url, lambda: float(run_scenario(
-            'pmsm', make_sections(), taps=taps).summary['steps_per_s']))   # lockstep: no fault
-    finally:
-        stop.set()
-        thread.join()
-        halt()
-        gc.collect()
+        thread = threading.Thread(target=toggler, name='bench-windows', daemon=True)
+        thread.start()
+
+        def unwatch() -> None:
+            stop.set()
+            thread.join()
+        return unwatch
+
+    _, got, _ = live_run(make_sections, watch=watch)
     return windows[1:-1], got
 
 
 def bench_live_windows(make_sections: Callable[[], dict[str, dict[str, Any]]],
-                       with_client: Callable[[str, Callable[[], float]],
-                                             tuple[float, dict[str, int], float]],
-                       runs: int = 3) -> dict[str, Any]:
+                       live_run: LiveRun, runs: int = 3) -> dict[str, Any]:
     """The view's cost in interleaved windows (see the module docstring).
 
     Args:
         make_sections: Fresh sections of a lockstep run of :data:`RUN_SIM_S` sim seconds.
-        with_client: Runs a run with a Foxglove client connected to the URL
-            (``live._with_client``).
+        live_run: One run with the view and a client (``live._live_run``).
         runs: Toggled runs; one A/A run more.
 
     Returns:
@@ -126,7 +121,7 @@ def bench_live_windows(make_sections: Callable[[], dict[str, dict[str, Any]]],
     aa: list[float] = []
     for i in range(runs + 1):
         control = i == runs // 2          # the A/A run in the middle of the invocation
-        windows, got = _windowed_run(make_sections, with_client, toggle=not control)
+        windows, got = _windowed_run(make_sections, live_run, toggle=not control)
         ratios = window_ratios(windows)
         if control:
             aa = ratios
